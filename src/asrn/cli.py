@@ -1,0 +1,54 @@
+"""The ``asrn`` command line. Each subcommand lives beside the code it runs and registers itself
+here through a ``register(subparsers)`` function; its handler returns the exit status.
+
+Bad input ends with a one-line message and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from asrn import __version__
+
+COMMAND_MODULES = [
+    "asrn.experiments.demo",
+]
+"""Modules that add a subcommand. Their top level imports only light dependencies."""
+
+
+class UsageError(Exception):
+    """Raised by a subcommand for input it refuses; reported in one line with exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="asrn",
+        description="Adaptive Symmetric Reward Noising: the scheme, the paper's experiments and sweeps.",
+    )
+    parser.add_argument("--version", action="version", version=f"asrn {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except (UsageError, ValueError) as err:
+        print(f"asrn {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"asrn {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

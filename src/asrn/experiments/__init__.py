@@ -1,0 +1,1 @@
+"""The paper's experiments: each is a config (data), a runner and an analysis/plot."""

@@ -1,0 +1,221 @@
+"""The tabular Q-learner of the paper's bandit experiments, with optional per-agent ASRN.
+
+Two forms with one semantics:
+
+- :class:`TabularQAgent`: one agent, one pull per Python call: the plain reference learner, a
+  straightforward per-step implementation kept as the yardstick for faster simulators;
+- :func:`run_tabular`: many independent agents stepped together with numpy.
+
+With one agent and the same seed both draw the same random numbers in the same order and give
+identical records.
+
+Each pull (SPEC section 2):
+
+1. ``epsilon <- epsilon * epsilon_decay``; with probability ``epsilon`` an arm uniformly at
+   random, else greedy: right iff ``Q_right > Q_left`` (a tie goes left);
+2. the arm pays a reward ``r``;
+3. ``v = |alpha * delta|`` with ``delta = r + gamma * B - Q(a)`` from the raw reward, where the
+   bootstrap ``B`` is ``Q(a)`` itself (``bootstrap="self"``, the reference program) or
+   ``max_a' Q(a')`` (``"max"``, the paper's eq. 5);
+4. ASRN (when on) turns ``r`` into ``r'`` given ``v``; ``Q(a) <- Q(a) + alpha (r' + gamma B - Q(a))``.
+
+Recorded per pull: the raw reward, the greedy preference *before* the update (whatever
+exploration did), the loss ``|Q_new - Q_old|`` of the update made, and optionally Q after it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from asrn._validate import check_choice, check_int, check_real
+from asrn.envs.bandit import RIGHT, BanditArms, VectorBandit
+from asrn.scheme import ASRN, ASRNBatch, ASRNConfig
+
+BOOTSTRAPS = ("self", "max")
+INITS = ("optimal", "zeros", "random")
+RECORDS = ("reward", "prefers_right", "loss", "q")
+
+
+@dataclass(frozen=True)
+class TabularConfig:
+    """Hyper-parameters of the tabular Q-learner. Defaults: the reference program's fig 2 run."""
+
+    alpha: float = 0.1
+    """Learning rate, in (0, 1]."""
+    gamma: float = 0.9
+    """Discount, in [0, 1)."""
+    epsilon: float = 1.0
+    """Initial exploration rate, in [0, 1]; decayed before every pull."""
+    epsilon_decay: float = 0.999
+    """Factor ``d`` applied to epsilon before every pull, in [0, 1]."""
+    bootstrap: str = "self"
+    """``"self"``: bootstrap from the pulled arm (reference program, fixed point mu_a/(1-gamma));
+    ``"max"``: from the best arm (the paper's eq. 5)."""
+    init: str = "optimal"
+    """``"optimal"``: the fixed point of the update (a trained agent); ``"zeros"``; ``"random"``:
+    Normal(0, ``init_scale``^2) per arm."""
+    init_scale: float = 1.0
+    """Standard deviation of the ``"random"`` initialisation."""
+
+    def __post_init__(self) -> None:
+        check_real("alpha", self.alpha, low=0.0, high=1.0, low_open=True)
+        check_real("gamma", self.gamma, low=0.0, high=1.0, high_open=True)
+        check_real("epsilon", self.epsilon, low=0.0, high=1.0)
+        check_real("epsilon_decay", self.epsilon_decay, low=0.0, high=1.0)
+        check_choice("bootstrap", self.bootstrap, BOOTSTRAPS)
+        check_choice("init", self.init, INITS)
+        check_real("init_scale", self.init_scale, low=0.0)
+
+
+def optimal_q(config: TabularConfig, arms: BanditArms) -> np.ndarray:
+    """The fixed point of the update for the true arm means: the Q of a trained agent."""
+    mu = arms.mu
+    if config.bootstrap == "self":
+        return mu / (1.0 - config.gamma)
+    return mu + config.gamma * mu.max() / (1.0 - config.gamma)
+
+
+def initial_q(config: TabularConfig, arms: BanditArms, n_agents: int, rng: np.random.Generator) -> np.ndarray:
+    """Initial Q-tables, shape ``(n_agents, 2)``."""
+    if config.init == "optimal":
+        return np.tile(optimal_q(config, arms), (n_agents, 1))
+    if config.init == "zeros":
+        return np.zeros((n_agents, 2))
+    return config.init_scale * rng.standard_normal((n_agents, 2))
+
+
+def spawn_streams(seed: int | np.random.SeedSequence) -> tuple[np.random.Generator, ...]:
+    """Independent generators for the env, the agent (init and exploration) and the noise."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(check_int("seed", seed))
+    return tuple(np.random.default_rng(s) for s in ss.spawn(3))
+
+
+@dataclass
+class TabularRun:
+    """Per-pull records of a run, each of shape ``(n_pulls, n_agents)`` (``q``: ``(..., 2)``).
+
+    A record not asked for is ``None``. ``q_final`` (``(n_agents, 2)``) is always kept.
+    """
+
+    reward: np.ndarray | None
+    prefers_right: np.ndarray | None
+    loss: np.ndarray | None
+    q: np.ndarray | None
+    q_final: np.ndarray
+
+    @property
+    def final_prefers_right(self) -> np.ndarray:
+        """Greedy preference after the last pull, per agent."""
+        return self.q_final[:, RIGHT] > self.q_final[:, 0]
+
+
+def run_tabular(
+    config: TabularConfig,
+    arms: BanditArms,
+    n_agents: int,
+    n_pulls: int,
+    seed: int | np.random.SeedSequence = 0,
+    asrn: ASRNConfig | None = None,
+    record: tuple[str, ...] = ("reward", "prefers_right", "loss"),
+) -> TabularRun:
+    """Run ``n_agents`` independent tabular agents for ``n_pulls`` pulls each.
+
+    ``asrn=None`` runs plain Q-learning; otherwise every agent owns an ASRN instance with the
+    given config (calibrated on its own first ``calibration`` pulls).
+    """
+    n_agents = check_int("n_agents", n_agents, minimum=1)
+    n_pulls = check_int("n_pulls", n_pulls, minimum=1)
+    for name in record:
+        check_choice("record", name, RECORDS)
+    env_rng, agent_rng, noise_rng = spawn_streams(seed)
+    bandit = VectorBandit(n_agents, arms, env_rng)
+    q = initial_q(config, arms, n_agents, agent_rng)
+    scheme = None if asrn is None else ASRNBatch(n_agents, asrn, noise_rng)
+    out: dict[str, Any] = {name: None for name in RECORDS}
+    for name in record:
+        shape = (n_pulls, n_agents, 2) if name == "q" else (n_pulls, n_agents)
+        out[name] = np.empty(shape, dtype=bool if name == "prefers_right" else np.float64)
+    rows = np.arange(n_agents)
+    eps = config.epsilon
+    alpha, gamma = config.alpha, config.gamma
+    for t in range(n_pulls):
+        eps *= config.epsilon_decay
+        explore = agent_rng.random(n_agents) < eps
+        random_arm = agent_rng.integers(0, 2, n_agents)
+        greedy = q[:, 1] > q[:, 0]
+        arm = np.where(explore, random_arm, greedy.astype(np.int64))
+        r = bandit.pull(arm)
+        q_a = q[rows, arm]
+        boot = q_a if config.bootstrap == "self" else q.max(axis=1)
+        target_rest = gamma * boot - q_a
+        if scheme is not None:
+            r_used = scheme(np.abs(alpha * (r + target_rest)), r)
+        else:
+            r_used = r
+        step = alpha * (r_used + target_rest)
+        q[rows, arm] = q_a + step
+        if out["reward"] is not None:
+            out["reward"][t] = r
+        if out["prefers_right"] is not None:
+            out["prefers_right"][t] = greedy
+        if out["loss"] is not None:
+            out["loss"][t] = np.abs(step)
+        if out["q"] is not None:
+            out["q"][t] = q
+    return TabularRun(q_final=q, **out)
+
+
+class TabularQAgent:
+    """One tabular Q-learner playing a bandit, one pull per call: the plain reference learner.
+
+    >>> from asrn.envs.bandit import BanditArms
+    >>> agent = TabularQAgent(TabularConfig(), BanditArms(), seed=0)
+    >>> record = agent.pull()
+    >>> sorted(record)
+    ['arm', 'loss', 'prefers_right', 'q', 'reward']
+    """
+
+    def __init__(
+        self,
+        config: TabularConfig,
+        arms: BanditArms,
+        seed: int | np.random.SeedSequence = 0,
+        asrn: ASRNConfig | None = None,
+    ):
+        self.config = config
+        self.arms = arms
+        self.env_rng, self.agent_rng, noise_rng = spawn_streams(seed)
+        self.q = initial_q(config, arms, 1, self.agent_rng)[0]
+        self.epsilon = config.epsilon
+        self.asrn = None if asrn is None else ASRN(asrn, noise_rng)
+        self._mu = arms.mu.tolist()
+        self._sigma = arms.sigma.tolist()
+
+    def act(self) -> int:
+        self.epsilon *= self.config.epsilon_decay
+        explore = self.agent_rng.random() < self.epsilon
+        random_arm = int(self.agent_rng.integers(0, 2))
+        return random_arm if explore else int(self.q[1] > self.q[0])
+
+    def update(self, arm: int, reward: float) -> float:
+        """Learn from one reward; return the loss ``|Q_new - Q_old|`` of the update made."""
+        alpha, gamma = self.config.alpha, self.config.gamma
+        q_a = float(self.q[arm])
+        boot = q_a if self.config.bootstrap == "self" else float(max(self.q))
+        rest = gamma * boot - q_a
+        if self.asrn is not None:
+            reward = self.asrn(abs(alpha * (reward + rest)), reward)
+        step = alpha * (reward + rest)
+        self.q[arm] = q_a + step
+        return abs(step)
+
+    def pull(self) -> dict[str, Any]:
+        """One pull: act, draw the reward, update. Returns the pull's records."""
+        prefers_right = bool(self.q[1] > self.q[0])
+        arm = self.act()
+        reward = self._mu[arm] + self._sigma[arm] * float(self.env_rng.standard_normal(1)[0])
+        loss = self.update(arm, reward)
+        return {"arm": arm, "reward": reward, "prefers_right": prefers_right, "loss": loss, "q": self.q.copy()}

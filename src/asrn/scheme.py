@@ -1,0 +1,515 @@
+"""Adaptive Symmetric Reward Noising: the scheme itself, independent of any learner.
+
+A learner tells ASRN, for every reward ``r_t`` it learns from, how far that reward moved its
+estimate: the update magnitude ``v_t = |Q_new - Q_old| = |alpha * delta_t|`` (paper eq. 1), with
+``delta_t`` computed from the raw reward. ASRN uses ``v_t`` as a proxy for how noisy the area of
+the environment is, in four phases counted in rewards seen:
+
+1. *wait* (``wait`` rewards, default 0): rewards pass unchanged and nothing is recorded;
+2. *calibration* (``calibration`` = K rewards): the pairs ``(v_t, r_t)`` are recorded, rewards
+   pass unchanged;
+3. *fit*, once when calibration ends (paper eqs. 2-3): the K pairs are split into ``n_bins`` bins
+   by ``v``; bin ``b`` gets the population standard deviation ``S_b`` of its rewards, and the
+   noise ``N_b = sqrt(S_max^2 - S_b^2)``;
+4. *apply* (paper eq. 4): every later reward becomes ``r'_t ~ Normal(r_t, N_b^2)``, ``b`` the bin
+   of ``v_t``.
+
+The noise has mean zero, so mean rewards are unchanged, and after it every bin's reward variance
+is ``S_b^2 + N_b^2 = S_max^2``: boring (low-variance) areas look as noisy as interesting ones.
+
+The pure functions :func:`fit`, :func:`bin_index`, :func:`noise_std` and :func:`noised_rewards`
+are vectorised over leading axes (one fit per agent, say); :class:`ASRN` is the stateful wrapper
+one learner owns. :class:`UniformNoise` is the paper's non-adaptive baseline.
+
+Semantics of the authors' reference program (the one that made the published figures), which are
+the defaults here:
+
+- ``binning="quantile"``: sort the samples by ``v`` (stably, so ties keep arrival order), take
+  ``step = K // n_bins`` samples per bin and drop the remainder; a bin's edge is its smallest ``v``;
+- the bin of ``v`` is the largest ``b`` with ``edge_b <= v``, bin 0 below every edge; with many
+  equal ``v`` (a deterministic arm gives ``v = 0`` over and over) several edges coincide and ``v``
+  lands in the *last* of them;
+- ``S_b`` uses ``ddof = 0``.
+
+The literal reading of the paper's "N equally-sized bins" is ``binning="uniform"``: equal-width
+bins over ``[min v, max v]`` of the calibration samples, with the same bin rule. An empty bin
+has ``S_b = 0`` (no evidence of reward variance there), so it receives the full noise ``S_max``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asrn._validate import check_choice, check_finite_array, check_int, check_real
+
+BINNINGS = ("quantile", "uniform")
+REFITS = ("frozen", "window")
+STATE_FORMAT = "asrn-state"
+STATE_VERSION = 1
+
+
+# --------------------------------------------------------------------------------------------
+# Pure maths
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ASRNFit:
+    """The fitted state of ASRN: bin edges, per-bin reward std and per-bin noise std.
+
+    Arrays have shape ``(..., n_bins)``; leading axes index independent fits (agents).
+    """
+
+    edges: np.ndarray
+    """Lower edge ``e_b`` of each bin, ascending along the last axis."""
+    S: np.ndarray
+    """``S_b``: population standard deviation of the calibration rewards in bin ``b``."""
+    N: np.ndarray
+    """``N_b = sqrt(S_max^2 - S_b^2)``: the noise standard deviation added in bin ``b``."""
+
+    @property
+    def n_bins(self) -> int:
+        return int(self.edges.shape[-1])
+
+    @property
+    def S_max(self) -> np.ndarray:
+        """``max_b S_b`` (per leading index)."""
+        return self.S.max(axis=-1)
+
+    def bin_index(self, v: Any) -> np.ndarray:
+        """Bin of each update magnitude ``v`` (see :func:`bin_index`)."""
+        return bin_index(v, self.edges)
+
+    def noise_std(self, v: Any) -> np.ndarray:
+        """``N_b`` for the bin of each ``v`` (see :func:`noise_std`)."""
+        return noise_std(v, self)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"edges": self.edges.tolist(), "S": self.S.tolist(), "N": self.N.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ASRNFit:
+        edges, S, N = (np.asarray(data[k], dtype=np.float64) for k in ("edges", "S", "N"))
+        if not (edges.shape == S.shape == N.shape) or edges.ndim == 0:
+            raise ValueError("fit arrays 'edges', 'S' and 'N' must have one and the same shape")
+        return cls(edges=edges, S=S, N=N)
+
+
+def _noise_from_std(S: np.ndarray) -> np.ndarray:
+    S_max = S.max(axis=-1, keepdims=True)
+    # Clip at 0: rounding can make S_max^2 - S_b^2 a tiny negative number when S_b == S_max.
+    return np.sqrt(np.maximum(S_max**2 - S**2, 0.0))
+
+
+def fit(v: Any, r: Any, n_bins: int = 10, binning: str = "quantile") -> ASRNFit:
+    """Fit ASRN on calibration pairs ``(v_t, r_t)`` (paper eqs. 2-3).
+
+    Args:
+        v: update magnitudes, shape ``(..., K)``, finite and non-negative.
+        r: the raw rewards that caused them, same shape.
+        n_bins: number of bins ``B``; needs ``K >= B``.
+        binning: ``"quantile"`` (reference program: equal-count bins by sorted ``v``) or
+            ``"uniform"`` (paper text: equal-width bins over the calibrated range of ``v``).
+
+    Returns:
+        An :class:`ASRNFit` with arrays of shape ``(..., B)``.
+    """
+    n_bins = check_int("n_bins", n_bins, minimum=1)
+    check_choice("binning", binning, BINNINGS)
+    v = check_finite_array("v (update magnitudes)", v)
+    r = check_finite_array("r (rewards)", r)
+    if v.shape != r.shape:
+        raise ValueError(f"v and r must have the same shape, got {v.shape} and {r.shape}")
+    if v.ndim == 0:
+        raise ValueError("v and r must have at least one axis (the calibration samples)")
+    if np.any(v < 0):
+        raise ValueError("v (update magnitudes) must be >= 0")
+    K = v.shape[-1]
+    if K < n_bins:
+        raise ValueError(
+            f"calibration length K must be >= n_bins ({n_bins}) so that every bin gets a sample, "
+            f"got K = {K}"
+        )
+    if binning == "quantile":
+        edges, S = _fit_quantile(v, r, n_bins)
+    else:
+        edges, S = _fit_uniform(v, r, n_bins)
+    return ASRNFit(edges=edges, S=S, N=_noise_from_std(S))
+
+
+def _fit_quantile(v: np.ndarray, r: np.ndarray, n_bins: int) -> tuple[np.ndarray, np.ndarray]:
+    step = v.shape[-1] // n_bins
+    order = np.argsort(v, axis=-1, kind="stable")[..., : n_bins * step]
+    v_sorted = np.take_along_axis(v, order, axis=-1).reshape(*v.shape[:-1], n_bins, step)
+    r_sorted = np.take_along_axis(r, order, axis=-1).reshape(*r.shape[:-1], n_bins, step)
+    return v_sorted[..., 0].copy(), r_sorted.std(axis=-1)
+
+
+def _fit_uniform(v: np.ndarray, r: np.ndarray, n_bins: int) -> tuple[np.ndarray, np.ndarray]:
+    lo = v.min(axis=-1, keepdims=True)
+    hi = v.max(axis=-1, keepdims=True)
+    edges = lo + (hi - lo) * (np.arange(n_bins) / n_bins)
+    member = bin_index(v, edges)[..., None] == np.arange(n_bins)  # (..., K, B)
+    count = member.sum(axis=-2)
+    safe = np.maximum(count, 1)
+    mean = np.where(member, r[..., None], 0.0).sum(axis=-2) / safe
+    var = np.where(member, (r[..., None] - mean[..., None, :]) ** 2, 0.0).sum(axis=-2) / safe
+    return edges, np.sqrt(var)
+
+
+def bin_index(v: Any, edges: Any) -> np.ndarray:
+    """The bin of each update magnitude: the largest ``b`` with ``edges[b] <= v``, else 0.
+
+    ``edges`` has shape ``(..., B)``, ascending; ``v`` broadcasts against ``edges[..., 0]``.
+    The top bin is open-ended. Among equal edges, ``v`` lands in the last of them.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    edges = np.asarray(edges, dtype=np.float64)
+    if edges.ndim == 1:
+        idx = np.searchsorted(edges, v, side="right") - 1
+    else:
+        idx = np.sum(edges <= v[..., None], axis=-1) - 1
+    return np.maximum(idx, 0)
+
+
+def noise_std(v: Any, fitted: ASRNFit) -> np.ndarray:
+    """``N_b`` of the bin of each ``v``."""
+    idx = bin_index(v, fitted.edges)
+    if fitted.N.ndim == 1:
+        return fitted.N[idx]
+    return np.take_along_axis(fitted.N, idx[..., None], axis=-1)[..., 0]
+
+
+def noised_rewards(r: Any, v: Any, fitted: ASRNFit, rng: np.random.Generator) -> np.ndarray:
+    """Paper eq. 4: ``r' ~ Normal(r, N_b^2)`` with ``b`` the bin of ``v``."""
+    r = check_finite_array("r (rewards)", r)
+    v = check_finite_array("v (update magnitudes)", v)
+    scale = noise_std(v, fitted)
+    return r + scale * rng.standard_normal(np.shape(scale))
+
+
+# --------------------------------------------------------------------------------------------
+# Stateful scheme for one learner
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ASRNConfig:
+    """Settings of one ASRN instance. Defaults are the reference program's."""
+
+    calibration: int = 1000
+    """K: rewards recorded before the fit (the reference program uses a tenth of the pulls)."""
+    n_bins: int = 10
+    """B: number of bins."""
+    binning: str = "quantile"
+    """``"quantile"`` (reference program) or ``"uniform"`` (equal-width: the paper's text)."""
+    wait: int = 0
+    """Rewards passed through unrecorded before calibration starts."""
+    refit: str = "frozen"
+    """``"frozen"``: fit once (the paper). ``"window"``: refit on a moving window of recent pairs,
+    for environments that change after the calibration period (a limit the paper names)."""
+    window: int | None = None
+    """With ``refit="window"``: how many recent pairs a refit uses (default: ``calibration``)."""
+    refit_interval: int | None = None
+    """With ``refit="window"``: rewards between refits (default: ``window``)."""
+
+    def __post_init__(self) -> None:
+        check_int("n_bins", self.n_bins, minimum=1)
+        check_int("calibration", self.calibration, minimum=self.n_bins)
+        check_int("wait", self.wait, minimum=0)
+        check_choice("binning", self.binning, BINNINGS)
+        check_choice("refit", self.refit, REFITS)
+        if self.window is not None:
+            check_int("window", self.window, minimum=self.n_bins)
+        if self.refit_interval is not None:
+            check_int("refit_interval", self.refit_interval, minimum=1)
+
+    @property
+    def window_size(self) -> int:
+        return self.window if self.window is not None else self.calibration
+
+    @property
+    def interval(self) -> int:
+        return self.refit_interval if self.refit_interval is not None else self.window_size
+
+
+class ASRN:
+    """ASRN for one learner: feed it ``(v_t, r_t)`` in the order rewards arrive.
+
+    >>> import numpy as np
+    >>> scheme = ASRN(ASRNConfig(calibration=20, n_bins=2), rng=np.random.default_rng(0))
+    >>> r_used = scheme(v=0.3, r=1.0)  # passes unchanged during calibration
+    >>> r_used
+    1.0
+
+    Calling the instance with arrays processes a batch in arrival order; it may straddle the end
+    of the wait or of calibration.
+    """
+
+    def __init__(self, config: ASRNConfig | None = None, rng: np.random.Generator | int | None = None):
+        self.config = config if config is not None else ASRNConfig()
+        if rng is None or isinstance(rng, (int, np.integer)):
+            rng = np.random.default_rng(rng)
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator or an integer seed, got {rng!r}")
+        self.rng = rng
+        self.seen = 0
+        """Rewards seen so far, in every phase."""
+        self._v: list[float] = []
+        self._r: list[float] = []
+        self._fit: ASRNFit | None = None
+        self._since_fit = 0
+
+    # -- phases ------------------------------------------------------------------------------
+
+    @property
+    def phase(self) -> str:
+        """``"wait"``, ``"calibration"`` or ``"apply"``."""
+        if self._fit is not None:
+            return "apply"
+        return "wait" if self.seen < self.config.wait else "calibration"
+
+    @property
+    def calibrated(self) -> bool:
+        return self._fit is not None
+
+    @property
+    def fitted(self) -> ASRNFit:
+        """The fitted state. Raises :class:`ValueError` before calibration has ended."""
+        if self._fit is None:
+            remaining = self.config.wait + self.config.calibration - self.seen
+            raise ValueError(
+                f"ASRN is not calibrated yet: {remaining} more reward(s) are needed "
+                f"(wait={self.config.wait}, calibration={self.config.calibration})"
+            )
+        return self._fit
+
+    @property
+    def edges(self) -> np.ndarray:
+        return self.fitted.edges
+
+    @property
+    def S(self) -> np.ndarray:
+        return self.fitted.S
+
+    @property
+    def N(self) -> np.ndarray:
+        return self.fitted.N
+
+    # -- processing --------------------------------------------------------------------------
+
+    def __call__(self, v: Any, r: Any) -> Any:
+        """Return the reward(s) the learner should use in place of ``r``."""
+        scalar = np.ndim(r) == 0 and np.ndim(v) == 0
+        v_arr = np.atleast_1d(check_finite_array("v (update magnitudes)", v))
+        r_arr = np.atleast_1d(check_finite_array("r (rewards)", r))
+        if v_arr.shape != r_arr.shape or v_arr.ndim != 1:
+            raise ValueError(f"v and r must be scalars or 1-D arrays of one length, got {v_arr.shape}, {r_arr.shape}")
+        if np.any(v_arr < 0):
+            raise ValueError("v (update magnitudes) must be >= 0")
+        out = r_arr.copy()
+        i = 0
+        while i < len(r_arr):
+            i = self._process_segment(v_arr, r_arr, out, i)
+        return float(out[0]) if scalar else out
+
+    def _process_segment(self, v: np.ndarray, r: np.ndarray, out: np.ndarray, i: int) -> int:
+        cfg = self.config
+        n = len(r)
+        if self._fit is None:
+            if self.seen < cfg.wait:
+                take = min(n - i, cfg.wait - self.seen)
+            else:
+                take = min(n - i, cfg.wait + cfg.calibration - self.seen)
+                self._v.extend(v[i : i + take].tolist())
+                self._r.extend(r[i : i + take].tolist())
+            self.seen += take
+            if self.seen == cfg.wait + cfg.calibration:
+                self._refit()
+            return i + take
+        if cfg.refit == "frozen":
+            take = n - i
+        else:
+            take = min(n - i, cfg.interval - self._since_fit)
+        seg = slice(i, i + take)
+        out[seg] = noised_rewards(r[seg], v[seg], self._fit, self.rng)
+        self.seen += take
+        if cfg.refit == "window":
+            self._v.extend(v[seg].tolist())
+            self._r.extend(r[seg].tolist())
+            self._since_fit += take
+            if self._since_fit >= cfg.interval:
+                self._refit()
+        return i + take
+
+    def _refit(self) -> None:
+        cfg = self.config
+        if cfg.refit == "window":
+            del self._v[: -cfg.window_size]
+            del self._r[: -cfg.window_size]
+        self._fit = fit(np.array(self._v), np.array(self._r), cfg.n_bins, cfg.binning)
+        self._since_fit = 0
+        if cfg.refit == "frozen":
+            self._v, self._r = [], []
+
+    # -- persistence -------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Plain-data state: config, counters, calibration buffer, fit and generator state."""
+        return {
+            "format": STATE_FORMAT,
+            "version": STATE_VERSION,
+            "config": asdict(self.config),
+            "seen": self.seen,
+            "since_fit": self._since_fit,
+            "buffer_v": list(self._v),
+            "buffer_r": list(self._r),
+            "fit": None if self._fit is None else self._fit.to_dict(),
+            "rng": _rng_state(self.rng),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> ASRN:
+        _check_header(state)
+        try:
+            config = ASRNConfig(**state["config"])
+            scheme = cls(config, rng=_rng_from_state(state["rng"]))
+            scheme.seen = check_int("seen", state["seen"])
+            scheme._since_fit = check_int("since_fit", state["since_fit"])
+            scheme._v = [float(x) for x in state["buffer_v"]]
+            scheme._r = [float(x) for x in state["buffer_r"]]
+            scheme._fit = None if state["fit"] is None else ASRNFit.from_dict(state["fit"])
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"ASRN state is incomplete or malformed: {err!r}") from err
+        if len(scheme._v) != len(scheme._r):
+            raise ValueError("ASRN state is malformed: calibration buffers differ in length")
+        return scheme
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the state as JSON, atomically (a crash never leaves half a file behind)."""
+        write_json_atomic(path, self.state_dict())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> ASRN:
+        return cls.from_state_dict(read_json(path, what="ASRN state file"))
+
+
+class ASRNBatch:
+    """``n`` independent ASRN instances stepped in lockstep: each sees one reward per step.
+
+    The vectorised form used when many agents learn side by side (every agent owns its own
+    calibration and fit, all agents are in the same phase at every step). Supports the frozen
+    fit only; per-learner refitting lives in :class:`ASRN`.
+    """
+
+    def __init__(self, n: int, config: ASRNConfig, rng: np.random.Generator):
+        self.n = check_int("n", n, minimum=1)
+        if config.refit != "frozen":
+            raise ValueError("ASRNBatch supports refit='frozen' only; use one ASRN per learner for 'window'")
+        self.config = config
+        self.rng = rng
+        self.seen = 0
+        self._v = np.empty((config.calibration, self.n))
+        self._r = np.empty((config.calibration, self.n))
+        self.fitted: ASRNFit | None = None
+
+    @property
+    def calibrated(self) -> bool:
+        return self.fitted is not None
+
+    def __call__(self, v: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """One step: ``v`` and ``r`` of shape ``(n,)``; returns the rewards to learn from."""
+        cfg = self.config
+        t = self.seen - cfg.wait
+        self.seen += 1
+        if self.fitted is not None:
+            scale = noise_std(v, self.fitted)
+            return r + scale * self.rng.standard_normal(self.n)
+        if t >= 0:
+            self._v[t] = v
+            self._r[t] = r
+            if t == cfg.calibration - 1:
+                self.fitted = fit(self._v.T, self._r.T, cfg.n_bins, cfg.binning)
+        return r
+
+
+# --------------------------------------------------------------------------------------------
+# Uniform-noise baseline
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class UniformNoise:
+    """The non-adaptive baseline: ``r' ~ Normal(r, sigma^2)`` for every reward.
+
+    The paper's "reward noising, sigma = 0.1" curve. ``v`` is accepted and ignored so that the
+    baseline is a drop-in for :class:`ASRN`.
+    """
+
+    sigma: float
+    rng: np.random.Generator = field(default_factory=np.random.default_rng)
+
+    def __post_init__(self) -> None:
+        self.sigma = check_real("sigma", self.sigma, low=0.0)
+        if isinstance(self.rng, (int, np.integer)):
+            self.rng = np.random.default_rng(self.rng)
+
+    def __call__(self, v: Any, r: Any) -> Any:
+        scalar = np.ndim(r) == 0
+        r_arr = check_finite_array("r (rewards)", r)
+        out = r_arr + self.sigma * self.rng.standard_normal(r_arr.shape)
+        return float(out) if scalar else out
+
+
+# --------------------------------------------------------------------------------------------
+# Plain-data helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    return dict(rng.bit_generator.state)
+
+
+def _rng_from_state(state: dict[str, Any]) -> np.random.Generator:
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    bit_gen_cls = getattr(np.random, str(name), None)
+    if bit_gen_cls is None or not isinstance(bit_gen_cls, type) or not issubclass(bit_gen_cls, np.random.BitGenerator):
+        raise ValueError(f"ASRN state names an unknown bit generator: {name!r}")
+    bit_gen = bit_gen_cls()
+    bit_gen.state = state
+    return np.random.Generator(bit_gen)
+
+
+def _check_header(state: Any) -> None:
+    if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+        raise ValueError(f"not an ASRN state (expected format {STATE_FORMAT!r})")
+    if state.get("version") != STATE_VERSION:
+        raise ValueError(
+            f"ASRN state has version {state.get('version')!r}; this asrn reads version {STATE_VERSION}"
+        )
+
+
+def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as JSON to ``path`` via a temporary file and an atomic rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=1)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def read_json(path: str | os.PathLike[str], what: str = "file") -> Any:
+    """Read JSON, turning a truncated or corrupt file into a clear :class:`ValueError`."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{what} {os.fspath(path)!r} is truncated or not valid JSON: {err}") from err
