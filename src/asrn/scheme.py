@@ -155,7 +155,7 @@ def _fit_uniform(v: np.ndarray, r: np.ndarray, n_bins: int) -> tuple[np.ndarray,
     lo = v.min(axis=-1, keepdims=True)
     hi = v.max(axis=-1, keepdims=True)
     edges = lo + (hi - lo) * (np.arange(n_bins) / n_bins)
-    member = bin_index(v, edges)[..., None] == np.arange(n_bins)  # (..., K, B)
+    member = bin_index(v, edges[..., None, :])[..., None] == np.arange(n_bins)  # (..., K, B)
     count = member.sum(axis=-2)
     safe = np.maximum(count, 1)
     mean = np.where(member, r[..., None], 0.0).sum(axis=-2) / safe

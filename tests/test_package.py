@@ -1,0 +1,42 @@
+"""The installed package: light core imports, the command line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import asrn
+from asrn.cli import main
+
+
+def test_core_import_stays_light():
+    code = (
+        "import sys, asrn, asrn.envs, asrn.learners, asrn.cli, asrn.stats; asrn.cli.build_parser();"
+        "heavy = [m for m in ('torch', 'stable_baselines3', 'ray', 'highway_env') if m in sys.modules];"
+        "print(','.join(heavy))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+def test_version_and_help(capsys):
+    for argv in (["--version"], ["--help"]):
+        try:
+            main(argv)
+        except SystemExit as exc:
+            assert exc.code == 0
+    out = capsys.readouterr().out
+    assert f"asrn {asrn.__version__}" in out and "usage: asrn" in out
+
+
+def test_no_command_prints_help(capsys):
+    assert main([]) == 0
+    assert "usage: asrn" in capsys.readouterr().out
+
+
+def test_demo_runs_and_bad_input_exits_2(capsys):
+    assert main(["demo", "--agents", "20", "--pulls", "300"]) == 0
+    assert "with ASRN" in capsys.readouterr().out
+    assert main(["demo", "--agents", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "agents must be an integer >= 1" in err
