@@ -25,7 +25,7 @@ reproduce: $(VENV)/.core
 	$(BIN)/asrn reproduce all --out results --force
 
 lint: $(VENV)/.dev
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check .
 
 test: lint
 	$(BIN)/pytest
