@@ -154,15 +154,21 @@ class BanditParams:
 
     def __post_init__(self) -> None:
         from asrn.envs.bandit import BanditArms
-        from asrn.learners.tabular import TabularConfig
 
         BanditArms(self.mu_left, self.sigma_left, self.mu_right, self.sigma_right)
-        TabularConfig(self.alpha, self.gamma, self.epsilon, self.epsilon_decay, self.bootstrap, self.init, self.init_scale)
+        self.tabular_config()
         check_int("agents", self.agents, minimum=1)
         check_int("pulls", self.pulls, minimum=1)
         check_int("calibration", self.calibration, minimum=0)
         if self.asrn:
             self.asrn_config()
+
+    def tabular_config(self):
+        from asrn.learners.tabular import TabularConfig
+
+        return TabularConfig(
+            self.alpha, self.gamma, self.epsilon, self.epsilon_decay, self.bootstrap, self.init, self.init_scale
+        )
 
     @property
     def k(self) -> int:
@@ -182,12 +188,10 @@ class BanditParams:
 def run_bandit(params: BanditParams, seed: int | np.random.SeedSequence) -> dict[str, Scalar]:
     """Run the agents; report the end state (fig 5's cell value is ``n_right`` of 50 agents)."""
     from asrn.envs.bandit import BanditArms
-    from asrn.learners.tabular import TabularConfig, run_tabular
+    from asrn.learners.tabular import run_tabular
 
     arms = BanditArms(params.mu_left, params.sigma_left, params.mu_right, params.sigma_right)
-    config = TabularConfig(
-        params.alpha, params.gamma, params.epsilon, params.epsilon_decay, params.bootstrap, params.init, params.init_scale
-    )
+    config = params.tabular_config()
     asrn = params.asrn_config() if params.asrn else None
     run = run_tabular(config, arms, params.agents, params.pulls, seed=seed, asrn=asrn, record=("reward",))
     right = run.final_prefers_right

@@ -233,7 +233,8 @@ def _prepare_dir(out: Path, spec: SweepSpec, n_units: int, resume: bool) -> None
         changes = describe_changes(old["spec"], spec.to_dict())
         if changes:
             raise SweepDirError(
-                f"{os.fspath(out)!r} holds a sweep of a different spec, refusing to resume; changed: " + "; ".join(changes)
+                f"{os.fspath(out)!r} holds a sweep of a different spec, refusing to resume; changed: "
+                + "; ".join(changes)
             )
         if old.get("asrn_version") != __version__:
             print(
@@ -424,7 +425,10 @@ def run_sweep(
 
     failed = 0
     if todo:
-        runner = _local(spec.experiment, todo, workers) if backend == "local" else _ray(spec.experiment, todo, workers, address)
+        if backend == "local":
+            runner = _local(spec.experiment, todo, workers)
+        else:
+            runner = _ray(spec.experiment, todo, workers, address)
         bar = _progress(len(units), len(reused), progress, spec)
         try:
             for unit, outcome in runner:

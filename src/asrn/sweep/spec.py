@@ -112,7 +112,7 @@ class SweepSpec:
     def cells(self) -> list[dict[str, Any]]:
         """The grid's cells in canonical order (the first grid key varies slowest)."""
         keys = list(self.grid)
-        return [dict(zip(keys, combo)) for combo in itertools.product(*(self.grid[k] for k in keys))]
+        return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(self.grid[k] for k in keys))]
 
     def units(self) -> list[Unit]:
         """All units in canonical order."""
