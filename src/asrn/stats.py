@@ -67,3 +67,86 @@ def bootstrap_ci(
     tail = (1 - confidence) / 2
     low, high = np.quantile(stats, [tail, 1 - tail])
     return Estimate(float(statistic(x)), float(low), float(high), "bootstrap-percentile")
+
+
+def median_ci(x: np.ndarray, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0) -> Estimate:
+    """Percentile bootstrap interval of the median."""
+    est = bootstrap_ci(x, np.median, confidence=confidence, n_resamples=n_resamples, seed=seed)
+    return Estimate(est.value, est.low, est.high, "bootstrap-percentile-median")
+
+
+def iqm(x: np.ndarray, axis: int | None = None) -> np.ndarray | float:
+    """Interquartile mean: the mean of the middle half of the values along ``axis``.
+
+    With ``n`` values, ``floor(n / 4)`` are cut from each end after sorting (the convention of
+    ``scipy.stats.trim_mean(x, 0.25)``, which rliable uses). ``axis=None`` pools every value.
+    Robust to outlying runs like the median, yet uses half the data rather than one point
+    (Agarwal et al., 2021).
+    """
+    a = np.asarray(x, dtype=np.float64)
+    if axis is None:
+        a, axis = a.reshape(-1), 0
+    n = a.shape[axis]
+    if n == 0:
+        raise ValueError("iqm of an empty array")
+    cut = int(0.25 * n)
+    s = np.sort(a, axis=axis)
+    middle = np.take(s, np.arange(cut, n - cut), axis=axis)
+    out = middle.mean(axis=axis)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def iqm_ci(x: np.ndarray, confidence: float = 0.95, n_resamples: int = 10000, seed: int = 0) -> Estimate:
+    """Percentile bootstrap interval of the interquartile mean of a 1-D sample."""
+    est = bootstrap_ci(x, iqm, confidence=confidence, n_resamples=n_resamples, seed=seed)
+    return Estimate(est.value, est.low, est.high, "bootstrap-percentile-iqm")
+
+
+def pooled_iqm(scores: np.ndarray) -> np.ndarray | float:
+    """IQM of all runs of all tasks pooled: ``scores`` of shape ``(..., runs, tasks)``."""
+    s = np.asarray(scores, dtype=np.float64)
+    return iqm(s.reshape(*s.shape[:-2], -1), axis=-1)
+
+
+def pooled_mean(scores: np.ndarray) -> np.ndarray | float:
+    """Mean over runs and tasks: ``scores`` of shape ``(..., runs, tasks)``."""
+    out = np.asarray(scores, dtype=np.float64).mean(axis=(-2, -1))
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def stratified_bootstrap_ci(
+    scores: np.ndarray,
+    statistic: Callable[[np.ndarray], np.ndarray | float] = pooled_iqm,
+    confidence: float = 0.95,
+    n_resamples: int = 10000,
+    seed: int = 0,
+    batch: int = 1000,
+) -> Estimate:
+    """Stratified-bootstrap percentile interval of an aggregate over tasks, as in rliable.
+
+    ``scores`` has shape ``(runs, tasks)`` (one column per task: a cell of a sweep, a game).
+    Each resample draws, for every task independently, ``runs`` runs with replacement from that
+    task's own runs (the strata are the tasks, so every task keeps its weight), then evaluates
+    ``statistic`` on the resampled ``(runs, tasks)`` array. ``statistic`` receives a stack of
+    shape ``(batch, runs, tasks)`` and returns one value per resample (default :func:`pooled_iqm`,
+    the interquartile mean of the pooled scores; see Agarwal et al., 2021, "Deep reinforcement
+    learning at the edge of the statistical precipice").
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    if s.ndim != 2 or s.size == 0:
+        raise ValueError(f"scores must be a non-empty (runs, tasks) array, got shape {s.shape}")
+    n_resamples = check_int("n_resamples", n_resamples, minimum=1)
+    batch = check_int("batch", batch, minimum=1)
+    confidence = check_real("confidence", confidence, low=0.0, high=1.0, low_open=True, high_open=True)
+    runs, tasks = s.shape
+    rng = np.random.default_rng(seed)
+    cols = np.arange(tasks)
+    stats = np.empty(n_resamples)
+    # Batched so that memory stays at batch * runs * tasks values whatever n_resamples is.
+    for start in range(0, n_resamples, batch):
+        m = min(batch, n_resamples - start)
+        idx = rng.integers(0, runs, size=(m, runs, tasks))
+        stats[start : start + m] = statistic(s[idx, cols])
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(stats, [tail, 1 - tail])
+    return Estimate(float(statistic(s[None])[0]), float(low), float(high), "stratified-bootstrap-percentile")
