@@ -14,6 +14,8 @@ from asrn import __version__
 
 COMMAND_MODULES = [
     "asrn.experiments.demo",
+    "asrn.experiments.drive",
+    "asrn.experiments.consultant",
     "asrn.sweep.cli",
 ]
 """Modules that add a subcommand. Their top level imports only light dependencies."""
