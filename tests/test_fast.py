@@ -217,3 +217,23 @@ def test_bad_input_is_refused():
         simulate(config, FIG2_ARMS, 1, 10, asrn=ASRNConfig(calibration=10, refit="window"))
     with pytest.raises(ValueError, match="arms"):
         simulate(config, [], 1, 10)
+
+
+def test_window_stats_add_up_to_the_traces():
+    config = TabularConfig()
+    run = simulate(
+        config,
+        FIG2_ARMS,
+        30,
+        300,
+        seed=1,
+        asrn=ASRNConfig(calibration=30),
+        record="trace",
+        windows=[(0, 300), (100, 200)],
+    )
+    for w, (lo, hi) in enumerate([(0, 300), (100, 200)]):
+        right = run.prefers_right[lo:hi]
+        np.testing.assert_allclose(run.window_stats[:, w, 0], np.where(right, run.loss[lo:hi], 0).sum(axis=0))
+        np.testing.assert_array_equal(run.window_stats[:, w, 1], right.sum(axis=0))
+        np.testing.assert_allclose(run.window_stats[:, w, 2], np.where(~right, run.loss[lo:hi], 0).sum(axis=0))
+        np.testing.assert_array_equal(run.window_stats[:, w, 3], (~right).sum(axis=0))

@@ -14,9 +14,11 @@ from asrn import __version__
 
 COMMAND_MODULES = [
     "asrn.experiments.demo",
+    "asrn.experiments.reproduce",
     "asrn.experiments.drive",
     "asrn.experiments.consultant",
     "asrn.sweep.cli",
+    "asrn.sweep.report",
 ]
 """Modules that add a subcommand. Their top level imports only light dependencies."""
 

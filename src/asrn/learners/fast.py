@@ -313,10 +313,13 @@ def _simulate_kernel(
     tr_right,  # (agents, pulls) out, mode 2
     tr_loss,  # (agents, pulls) out, mode 2
     tr_q,  # (agents, pulls, 2) out, mode 2
+    windows,  # (W, 2) int64 [start, stop) pull ranges, mode >= 1
+    win_stats,  # (agents, W, 4) out: loss sum right, n right, loss sum left, n left
 ):
     n_agents = q_final.shape[0]
     n_blocks = (n_agents + block_size - 1) // block_size
     apply_from = wait + calibration
+    n_windows = windows.shape[0]
     for blk in prange(n_blocks):
         vbuf = np.empty(calibration)
         rbuf = np.empty(calibration)
@@ -390,6 +393,14 @@ def _simulate_kernel(
                         loss_right[blk, t] += loss
                     else:
                         loss_left[blk, t] += loss
+                    for w in range(n_windows):
+                        if windows[w, 0] <= t < windows[w, 1]:
+                            if greedy:
+                                win_stats[a, w, 0] += loss
+                                win_stats[a, w, 1] += 1.0
+                            else:
+                                win_stats[a, w, 2] += loss
+                                win_stats[a, w, 3] += 1.0
                     if mode == 2:
                         tr_reward[a, t] = r
                         tr_right[a, t] = greedy
@@ -429,6 +440,10 @@ class FastRun:
     """Trace mode: ``(pulls, agents)`` ``|Q_new - Q_old|``."""
     q: np.ndarray | None = None
     """Trace mode: ``(pulls, agents, 2)`` Q after each pull."""
+    window_stats: np.ndarray | None = None
+    """With ``windows``: ``(agents, windows, 4)``, per agent and pull window: summed loss while
+    preferring right, pulls preferring right, summed loss while preferring left, pulls preferring
+    left (for intervals by resampling agents)."""
 
     @property
     def n_agents(self) -> int:
@@ -461,9 +476,10 @@ class FastRun:
         return right, left
 
 
-def root_key(seed: int) -> tuple[np.uint64, np.uint64]:
+def root_key(seed: int | np.random.SeedSequence) -> tuple[np.uint64, np.uint64]:
     """Two 64-bit words from ``SeedSequence(seed)``: the key from which every agent's stream is made."""
-    words = np.random.SeedSequence(check_int("seed", seed)).generate_state(2, np.uint64)
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(check_int("seed", seed))
+    words = ss.generate_state(2, np.uint64)
     return np.uint64(words[0]), np.uint64(words[1])
 
 
@@ -472,10 +488,11 @@ def simulate(
     arms: BanditArms | Sequence[BanditArms],
     n_agents: int,
     n_pulls: int,
-    seed: int = 0,
+    seed: int | np.random.SeedSequence = 0,
     asrn: ASRNConfig | None = None,
     record: str = "summary",
     agent_offset: int = 0,
+    windows: Sequence[tuple[int, int]] = (),
 ) -> FastRun:
     """Run ``n_agents`` independent tabular agents (per cell of ``arms``) for ``n_pulls`` pulls.
 
@@ -491,6 +508,8 @@ def simulate(
         agent_offset: global index of the first agent, so that a grid run in chunks gives the
             same numbers as in one piece (pass the first cell's index times ``n_agents`` and
             the chunk's cells as ``arms``).
+        windows: pull ranges ``[start, stop)`` over which per-agent loss sums by preference are
+            kept (``summary``/``trace`` modes; see :attr:`FastRun.window_stats`).
     """
     n_agents = check_int("n_agents", n_agents, minimum=1)
     n_pulls = check_int("n_pulls", n_pulls, minimum=1)
@@ -527,6 +546,11 @@ def simulate(
     tr_right = np.empty(trace_shape, dtype=np.bool_)
     tr_loss = np.empty(trace_shape)
     tr_q = np.empty((*trace_shape, 2))
+    win = np.array([[check_int("window start", lo), check_int("window stop", hi)] for lo, hi in windows])
+    win = win.astype(np.int64).reshape(-1, 2)
+    if win.size and mode == 0:
+        raise ValueError("windows need record='summary' or 'trace'")
+    win_stats = np.zeros((total if win.size else 0, win.shape[0], 4))
     on = asrn is not None
     cfg = asrn if asrn is not None else ASRNConfig(calibration=1, n_bins=1)
     root0, root1 = root_key(seed)
@@ -564,6 +588,8 @@ def simulate(
         tr_right,
         tr_loss,
         tr_q,
+        win,
+        win_stats,
     )
     if mode == 0:
         return FastRun(q_final, None, None, None)
@@ -572,7 +598,8 @@ def simulate(
     for b in range(n_blocks):
         sums[0] += loss_right[b]
         sums[1] += loss_left[b]
-    run = FastRun(q_final, n_right.sum(axis=0), sums[0], sums[1])
+    stats = win_stats if win.size else None
+    run = FastRun(q_final, n_right.sum(axis=0), sums[0], sums[1], window_stats=stats)
     if mode == 2:
         run = FastRun(
             q_final,
@@ -583,6 +610,7 @@ def simulate(
             prefers_right=tr_right.T.copy(),
             loss=tr_loss.T.copy(),
             q=tr_q.transpose(1, 0, 2).copy(),
+            window_stats=stats,
         )
     return run
 
