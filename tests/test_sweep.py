@@ -25,6 +25,7 @@ seeds = {{ start = 0, count = {seeds} }}
 agents = 20
 pulls = {pulls}
 sigma_left = 0.0
+engine = "numpy"
 [grid]
 sigma_right = [2.0, 10.0]
 asrn = [false, true]
@@ -115,12 +116,15 @@ def test_linspace_grid_and_units():
     ]
 
 
-def test_unit_is_reproducible_outside_the_sweep(tmp_path):
-    run_sweep(_spec(seeds=2), tmp_path / "s", workers=1, progress=False)
+@pytest.mark.parametrize("engine", ["numpy", "fast"])
+def test_unit_is_reproducible_outside_the_sweep(tmp_path, engine):
+    data = _spec(seeds=2)
+    data["params"]["engine"] = engine
+    run_sweep(data, tmp_path / "s", workers=1, progress=False)
     rows, types = read_results(tmp_path / "s")
     assert types["n_right"] == "int" and types["asrn"] == "bool" and types["fraction_right"] == "float"
     row = rows[3]  # cell 1 (sigma_right 2, asrn on), seed 1
-    direct = run_bandit(BanditParams(agents=20, pulls=500, sigma_right=2.0, asrn=True), 1)
+    direct = run_bandit(BanditParams(agents=20, pulls=500, sigma_right=2.0, asrn=True, engine=engine), 1)
     assert (row["sigma_right"], row["asrn"], row["seed"]) == (2.0, True, 1)
     assert {k: row[k] for k in direct} == direct
 
@@ -184,7 +188,7 @@ def test_existing_dir_and_changed_spec_refused(tmp_path):
 
 
 def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
-    spec = _write(tmp_path, BANDIT.format(seeds=12, pulls=2500))  # 48 units of ~0.1 s
+    spec = _write(tmp_path, BANDIT.format(seeds=8, pulls=2000))  # 32 units of ~50 ms
     reference = tmp_path / "reference"
     run_sweep(load_spec(spec), reference, workers=2, progress=False)
 
@@ -201,14 +205,14 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
     proc.wait()
     proc.stderr.close()
     done = len(list((out / "units").glob("c*.json")))
-    assert 6 <= done < 48
+    assert 6 <= done < 32
     assert not (out / "results.csv").exists()
     # A unit file half-written when the kill came: never renamed into place, so discarded.
     (out / "units" / ".c0-s15.json.tmp4242").write_text('{"uid": "c0-s1')
 
     res = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    assert f"{done} already finished, {48 - done} run" in res.stdout
+    assert f"{done} already finished, {32 - done} run" in res.stdout
     assert not list((out / "units").glob(".*tmp*"))
     assert (out / "results.csv").read_bytes() == (reference / "results.csv").read_bytes()
 

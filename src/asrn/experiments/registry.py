@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from asrn._validate import check_int, check_real
+from asrn._validate import check_choice, check_int, check_real
 
 Scalar = int | float | bool | str
 SCALAR_TYPES = (int, float, bool, str)
@@ -119,6 +119,9 @@ def get_experiment(name: str) -> Experiment:
 # --------------------------------------------------------------------------------------------
 
 
+BANDIT_ENGINES = ("fast", "numpy")
+
+
 @dataclass(frozen=True)
 class BanditParams:
     """One bandit run: ``agents`` independent tabular Q-learners, ``pulls`` pulls each.
@@ -151,6 +154,10 @@ class BanditParams:
     n_bins: int = 10
     binning: str = "quantile"
     wait: int = 0
+    engine: str = "fast"
+    """``"fast"``: the compiled simulator :func:`asrn.learners.fast.simulate` (tens of times
+    faster; its own random streams); ``"numpy"``: :func:`asrn.learners.tabular.run_tabular`, the
+    reference implementation. The two agree in distribution, not draw for draw."""
 
     def __post_init__(self) -> None:
         from asrn.envs.bandit import BanditArms
@@ -160,6 +167,7 @@ class BanditParams:
         check_int("agents", self.agents, minimum=1)
         check_int("pulls", self.pulls, minimum=1)
         check_int("calibration", self.calibration, minimum=0)
+        check_choice("engine", self.engine, BANDIT_ENGINES)
         if self.asrn:
             self.asrn_config()
 
@@ -186,24 +194,37 @@ class BanditParams:
 
 
 def run_bandit(params: BanditParams, seed: int | np.random.SeedSequence) -> dict[str, Scalar]:
-    """Run the agents; report the end state (fig 5's cell value is ``n_right`` of 50 agents)."""
+    """Run the agents; report their end state (fig 5's cell value is ``n_right`` of 50 agents).
+
+    ``fraction_right_last``: the greedy preference for the right arm averaged over agents and
+    over the last tenth of the pulls (fig 2's curve at its end).
+    """
     from asrn.envs.bandit import BanditArms
-    from asrn.learners.tabular import run_tabular
 
     arms = BanditArms(params.mu_left, params.sigma_left, params.mu_right, params.sigma_right)
     config = params.tabular_config()
     asrn = params.asrn_config() if params.asrn else None
-    run = run_tabular(config, arms, params.agents, params.pulls, seed=seed, asrn=asrn, record=("reward",))
-    right = run.final_prefers_right
     tail = max(1, params.pulls // 10)
+    if params.engine == "fast":
+        from asrn.learners.fast import simulate
+
+        run = simulate(config, arms, params.agents, params.pulls, seed=seed, asrn=asrn, record="summary")
+        q_final = run.q_final
+        last = float(run.n_right[-tail:].sum() / (tail * params.agents))
+    else:
+        from asrn.learners.tabular import run_tabular
+
+        run = run_tabular(config, arms, params.agents, params.pulls, seed=seed, asrn=asrn, record=("prefers_right",))
+        q_final = run.q_final
+        last = float(run.prefers_right[-tail:].mean())
+    right = q_final[:, 1] > q_final[:, 0]
     return {
         "n_agents": params.agents,
         "n_right": int(right.sum()),
         "fraction_right": float(right.mean()),
-        "q_left_mean": float(run.q_final[:, 0].mean()),
-        "q_right_mean": float(run.q_final[:, 1].mean()),
-        "mean_reward": float(run.reward.mean()),
-        "mean_reward_last": float(run.reward[-tail:].mean()),
+        "fraction_right_last": last,
+        "q_left_mean": float(q_final[:, 0].mean()),
+        "q_right_mean": float(q_final[:, 1].mean()),
     }
 
 

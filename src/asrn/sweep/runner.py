@@ -77,6 +77,7 @@ def execute_unit(experiment: str, params: dict[str, Any], seed: int, spawn_key: 
     Runs in a worker process: arguments and result are plain data.
     """
     start = time.perf_counter()
+    _one_thread_per_unit()
     try:
         exp = get_experiment(experiment)
         result = exp.run(exp.make_params(params), np.random.SeedSequence(seed, spawn_key=spawn_key))
@@ -86,6 +87,15 @@ def execute_unit(experiment: str, params: dict[str, Any], seed: int, spawn_key: 
         record = {"status": "failed", "result": {}, "error": _one_line(err), "traceback": traceback.format_exc()}
     record["seconds"] = time.perf_counter() - start
     return record
+
+
+def _one_thread_per_unit() -> None:
+    # A sweep runs one unit per core; a unit that also spread over every core (numba's prange)
+    # would oversubscribe the machine. Results do not depend on the thread count.
+    import numba
+
+    if numba.get_num_threads() != 1:
+        numba.set_num_threads(1)
 
 
 def _one_line(err: BaseException) -> str:

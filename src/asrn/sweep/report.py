@@ -1,0 +1,341 @@
+"""``asrn report DIR``: per-cell statistics over seeds, figures and a Markdown + HTML report.
+
+It reads only the sweep directory (``manifest.json`` and ``results.csv``), so a report can be
+redrawn at any time without rerunning anything. For every result column, per cell of the grid:
+
+- success fractions: a ``(count, trials)`` pair the experiment declares (``n_right`` of
+  ``n_agents`` for the bandit) pools the counts of all seeds into one Wilson interval; a boolean
+  column is a success per seed, also with a Wilson interval;
+- numbers: the mean and the median with percentile-bootstrap intervals over seeds, and the
+  interquartile mean (IQM) with its bootstrap interval;
+- over all cells together, the IQM of the pooled (seed x cell) scores with a stratified-bootstrap
+  interval in the manner of rliable (Agarwal et al., 2021), when every cell has the same seeds.
+
+Figures: a line plot with the interval as a band for a one-parameter grid, a heat map of the
+point estimates for a two-parameter grid; larger grids get the tables only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asrn.stats import Estimate, bootstrap_ci, iqm_ci, median_ci, stratified_bootstrap_ci, wilson_interval
+
+NAN_ESTIMATE = Estimate(math.nan, math.nan, math.nan, "none")
+
+
+@dataclass(frozen=True)
+class CellStats:
+    """One metric's statistics in one cell."""
+
+    cell: int
+    values: dict[str, Any]
+    """The cell's grid values."""
+    n: int
+    """Seeds with a result."""
+    estimates: dict[str, Estimate]
+    """``"fraction"`` (Wilson), or ``"mean"``, ``"median"`` and ``"iqm"`` (bootstrap)."""
+
+
+@dataclass(frozen=True)
+class MetricSummary:
+    name: str
+    label: str
+    kind: str
+    """``"fraction"`` or ``"number"``."""
+    cells: list[CellStats]
+    overall: Estimate | None = None
+    """Stratified-bootstrap IQM over all cells (numbers only, same seeds in every cell)."""
+
+    @property
+    def main(self) -> str:
+        return "fraction" if self.kind == "fraction" else "mean"
+
+
+def summarise(
+    rows: list[dict[str, Any]],
+    types: dict[str, str],
+    grid: list[str],
+    success_metrics: tuple[tuple[str, str], ...] = (),
+    n_resamples: int = 2000,
+    seed: int = 0,
+) -> list[MetricSummary]:
+    """Per-cell statistics over seeds for every result column of a sweep's table."""
+    fixed = {"unit", "cell", "seed", "status", "error", *grid}
+    metrics = [c for c in types if c not in fixed and types[c] != "str"]
+    cells: dict[int, list[dict[str, Any]]] = {}
+    for row in rows:
+        cells.setdefault(row["cell"], []).append(row)
+    ok = {c: [r for r in rs if r["status"] == "ok"] for c, rs in cells.items()}
+    values = {c: {k: rs[0][k] for k in grid} for c, rs in cells.items()}
+    out = []
+    pair_columns = set()
+    for count, trials in success_metrics:
+        if count in metrics and trials in metrics:
+            pair_columns |= {count, trials}
+            stats = []
+            for c in sorted(cells):
+                k = sum(int(r[count]) for r in ok[c])
+                n = sum(int(r[trials]) for r in ok[c])
+                est = wilson_interval(k, n) if n > 0 else NAN_ESTIMATE
+                stats.append(CellStats(c, values[c], len(ok[c]), {"fraction": est}))
+            out.append(MetricSummary(count, f"{count} / {trials} (pooled over seeds)", "fraction", stats))
+    for m in metrics:
+        if m in pair_columns:
+            continue
+        stats = []
+        for c in sorted(cells):
+            x = np.array([float(r[m]) for r in ok[c] if r[m] is not None])
+            x = x[np.isfinite(x)]
+            if types[m] == "bool":
+                est = wilson_interval(int(x.sum()), x.size) if x.size else NAN_ESTIMATE
+                stats.append(CellStats(c, values[c], int(x.size), {"fraction": est}))
+            else:
+                stats.append(CellStats(c, values[c], int(x.size), _number_estimates(x, n_resamples, seed)))
+        if types[m] == "bool":
+            out.append(MetricSummary(m, f"{m} (fraction of seeds)", "fraction", stats))
+        else:
+            out.append(MetricSummary(m, m, "number", stats, _overall_iqm(ok, m, n_resamples, seed)))
+    return out
+
+
+def _number_estimates(x: np.ndarray, n_resamples: int, seed: int) -> dict[str, Estimate]:
+    if x.size == 0:
+        return {"mean": NAN_ESTIMATE, "median": NAN_ESTIMATE, "iqm": NAN_ESTIMATE}
+    return {
+        "mean": bootstrap_ci(x, np.mean, n_resamples=n_resamples, seed=seed),
+        "median": median_ci(x, n_resamples=n_resamples, seed=seed),
+        "iqm": iqm_ci(x, n_resamples=n_resamples, seed=seed),
+    }
+
+
+def _overall_iqm(ok: dict[int, list[dict[str, Any]]], metric: str, n_resamples: int, seed: int) -> Estimate | None:
+    # Stratified bootstrap needs a (runs, tasks) array: the same seeds in every cell.
+    per_cell = []
+    seeds = None
+    for c in sorted(ok):
+        pairs = sorted((r["seed"], r[metric]) for r in ok[c] if r[metric] is not None)
+        s = [p[0] for p in pairs]
+        if seeds is None:
+            seeds = s
+        if s != seeds or not s:
+            return None
+        per_cell.append([float(p[1]) for p in pairs])
+    if not per_cell or len(per_cell) < 2:
+        return None
+    scores = np.array(per_cell).T
+    if not np.all(np.isfinite(scores)):
+        return None
+    return stratified_bootstrap_ci(scores, n_resamples=n_resamples, seed=seed)
+
+
+# --------------------------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------------------------
+
+
+def _value_text(value: Any) -> str:
+    # as the spec and the table write it
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _axis_labels(values: list[Any]) -> tuple[list[float], list[str], bool]:
+    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+    if numeric:
+        return [float(v) for v in values], [_value_text(v) for v in values], True
+    return list(range(len(values))), [_value_text(v) for v in values], False
+
+
+def plot_line(summary: MetricSummary, key: str, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xs_raw = [cs.values[key] for cs in summary.cells]
+    xs, labels, numeric = _axis_labels(xs_raw)
+    est = [cs.estimates[summary.main] for cs in summary.cells]
+    y = np.array([e.value for e in est])
+    lo = np.array([e.low for e in est])
+    hi = np.array([e.high for e in est])
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.plot(xs, y, marker="o", color="C0", label=summary.main)
+    ax.fill_between(xs, lo, hi, color="C0", alpha=0.25, label="95% interval")
+    if not numeric:
+        ax.set_xticks(xs, labels)
+    ax.set_xlabel(key)
+    ax.set_ylabel(summary.label)
+    ax.set_title(summary.name)
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows_key, cols_key = keys
+    row_vals = list(dict.fromkeys(cs.values[rows_key] for cs in summary.cells))
+    col_vals = list(dict.fromkeys(cs.values[cols_key] for cs in summary.cells))
+    grid = np.full((len(row_vals), len(col_vals)), np.nan)
+    for cs in summary.cells:
+        grid[row_vals.index(cs.values[rows_key]), col_vals.index(cs.values[cols_key])] = cs.estimates[
+            summary.main
+        ].value
+    fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    limits = {"vmin": 0.0, "vmax": 1.0} if summary.kind == "fraction" else {}
+    image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", interpolation="nearest", **limits)
+    fig.colorbar(image, ax=ax, label=f"{summary.main} of {summary.label}")
+    _, rlabels, _ = _axis_labels(row_vals)
+    _, clabels, _ = _axis_labels(col_vals)
+    every_r = max(1, len(row_vals) // 10)
+    every_c = max(1, len(col_vals) // 10)
+    ax.set_yticks(range(0, len(row_vals), every_r), rlabels[::every_r])
+    ax.set_xticks(range(0, len(col_vals), every_c), clabels[::every_c], rotation=45)
+    ax.set_ylabel(rows_key)
+    ax.set_xlabel(cols_key)
+    ax.set_title(summary.name)
+    if grid.size <= 64:
+        for i in range(grid.shape[0]):
+            for j in range(grid.shape[1]):
+                if np.isfinite(grid[i, j]):
+                    # dark text on the bright end of the colour map, light text on the dark end
+                    shade = image.norm(grid[i, j])
+                    colour = "k" if shade > 0.6 else "w"
+                    ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color=colour, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# The report
+# --------------------------------------------------------------------------------------------
+
+
+def write_summary_csv(path: Path, summaries: list[MetricSummary], grid: list[str]) -> Path:
+    """Every statistic as plain data: one row per (metric, cell, statistic)."""
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(["metric", "cell", *grid, "n", "statistic", "value", "low", "high", "method"])
+        for s in summaries:
+            for cs in s.cells:
+                for stat, est in cs.estimates.items():
+                    vals = [cs.values[k] for k in grid]
+                    writer.writerow(
+                        [s.name, cs.cell, *vals, cs.n, stat, repr(est.value), repr(est.low), repr(est.high), est.method]
+                    )
+    return path
+
+
+def build_report(
+    sweep_dir: str | os.PathLike[str], out: str | os.PathLike[str] | None = None, n_resamples: int = 2000
+) -> tuple[Path, Path]:
+    """Write the report of a finished sweep; return the Markdown and HTML paths."""
+    from asrn.experiments.registry import get_experiment
+    from asrn.reporting import Section, format_estimate, write_report
+    from asrn.sweep.runner import read_manifest, read_results
+
+    sweep_dir = Path(sweep_dir)
+    manifest = read_manifest(sweep_dir)
+    rows, types = read_results(sweep_dir)
+    spec = manifest["spec"]
+    grid = list(spec["grid"])
+    try:
+        success = get_experiment(spec["experiment"]).success_metrics
+    except ValueError:  # the experiment's extra is not installed here: the table is still data
+        success = ()
+    summaries = summarise(rows, types, grid, success, n_resamples=n_resamples)
+    out_dir = Path(out) if out is not None else sweep_dir / "report"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_summary_csv(out_dir / "summary.csv", summaries, grid)
+
+    n_ok = sum(r["status"] == "ok" for r in rows)
+    failed = [r for r in rows if r["status"] != "ok"]
+    title = f"Sweep {spec['name'] or spec['experiment']}"
+    intro = [
+        f"Experiment `{spec['experiment']}`, {manifest['n_cells']} cells x {len(spec['seeds'])} seeds = "
+        f"{len(rows)} units: {n_ok} finished, {len(failed)} failed. asrn {manifest['asrn_version']}, "
+        f"spec digest {manifest['spec_digest'][:12]}, seeding {spec['seeding']}.",
+    ]
+    if spec.get("description"):
+        intro.append(spec["description"])
+    fixed = ", ".join(f"{k} = {v!r}" for k, v in spec["params"].items()) or "none (experiment defaults)"
+    varied = ", ".join(f"{k} ({len(v)} values)" for k, v in spec["grid"].items()) or "none"
+    intro.append(f"Fixed parameters: {fixed}. Grid: {varied}.")
+    intro.append(
+        "Intervals are 95%. Fractions: Wilson score intervals. Numbers: percentile bootstrap over "
+        f"seeds ({n_resamples} resamples) for the mean, the median and the interquartile mean (IQM); "
+        "over all cells, the IQM of the pooled scores with a stratified bootstrap (resampling seeds "
+        "within each cell, as rliable does). Every number is in summary.csv beside this report."
+    )
+    sections = [Section("Sweep", text="\n\n".join(intro))]
+
+    for s in summaries:
+        figures = []
+        stem = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s.name)
+        if len(grid) == 1:
+            figures.append(plot_line(s, grid[0], out_dir / f"{stem}.png"))
+        elif len(grid) == 2:
+            figures.append(plot_heatmap(s, grid, out_dir / f"{stem}.png"))
+        table = []
+        for cs in s.cells:
+            row = {k: _value_text(cs.values[k]) for k in grid}
+            row["seeds"] = str(cs.n)
+            for stat, est in cs.estimates.items():
+                row[stat] = format_estimate(est)
+            table.append(row)
+        text = f"{s.label}, per cell over seeds."
+        if s.overall is not None:
+            text += f" IQM over all cells (stratified bootstrap): {format_estimate(s.overall)}."
+        if len(grid) > 2:
+            text += " Figures are drawn for grids of one or two parameters; this one has more."
+        sections.append(Section(s.name, text=text, figures=figures, table=table))
+
+    if failed:
+        shown = failed[:50]
+        more = f" (first {len(shown)} of {len(failed)})" if len(failed) > len(shown) else ""
+        sections.append(
+            Section(
+                "Failed units",
+                text=f"Units without a result{more}; `asrn sweep ... --resume` retries them.",
+                table=[{"unit": r["unit"], "error": r["error"] or ""} for r in shown],
+            )
+        )
+    return write_report(out_dir, title, sections)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "report",
+        help="turn a sweep directory into a figure + table report (statistics over seeds)",
+        description="Read DIR/manifest.json and DIR/results.csv; write report.md, report.html, summary.csv "
+        "and figures to DIR/report (or --out).",
+    )
+    p.add_argument("dir", help="a sweep directory written by `asrn sweep`")
+    p.add_argument("--out", default=None, help="where to write the report (default DIR/report)")
+    p.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples per interval (default 2000)")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    md, html = build_report(args.dir, args.out, n_resamples=args.resamples)
+    print(f"wrote {md} and {html}")
+    return 0
