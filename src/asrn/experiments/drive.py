@@ -113,7 +113,7 @@ class DriveConfig:
 
 
 SMOKE = DriveConfig(
-    steps=120, duration=20, learning_starts=20, buffer_size=500, batch_size=8, checkpoint_every=50, net_arch=(16,)
+    steps=80, duration=20, learning_starts=20, buffer_size=500, batch_size=8, checkpoint_every=40, net_arch=(16,)
 )
 """A tiny run for the tests: seconds, not hours."""
 
@@ -466,7 +466,11 @@ def _plot(curves: dict[str, list[np.ndarray]], path: Path) -> None:
     ax.set_xlabel("episode")
     ax.set_ylabel(f"longest drive in last {LAST_EPISODES} episodes (s), box {BOX}")
     ax.set_title(f"DQN on {ENV_ID}: mean over seeds, band = min..max")
-    ax.legend()
+    if ax.lines:
+        ax.legend()
+    else:
+        msg = f"too few episodes for the metric (needs {LAST_EPISODES + BOX - 1})"
+        ax.text(0.5, 0.5, msg, ha="center", transform=ax.transAxes)
     fig.tight_layout()
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
     fig.savefig(tmp, dpi=120)

@@ -1,0 +1,164 @@
+"""The uniform reward-noise wrapper, the deep bandit, and the deep experiments at a tiny size."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import asrn.envs  # noqa: F401  (registers the ids)
+from asrn.envs.deep_bandit import BORING, INTERESTING, DeepBanditEnv
+from asrn.envs.wrappers import UniformRewardNoise
+
+# --------------------------------------------------------------------------------------------
+# UniformRewardNoise
+# --------------------------------------------------------------------------------------------
+
+
+def _trace(env: gym.Env, seed: int, n: int = 300) -> tuple[list, list]:
+    obs, _ = env.reset(seed=seed)
+    actions = np.random.default_rng(99).integers(0, 2, size=n)
+    trace, rewards = [obs.tolist()], []
+    for a in actions:
+        obs, r, term, trunc, _ = env.step(int(a))
+        trace.append((obs.tolist(), term, trunc))
+        rewards.append(r)
+        if term or trunc:
+            obs, _ = env.reset()
+    return trace, rewards
+
+
+def test_uniform_wrapper_leaves_the_env_stream_untouched():
+    plain = DeepBanditEnv(episode_length=50)
+    wrapped_inner = DeepBanditEnv(episode_length=50)
+    wrapped = UniformRewardNoise(wrapped_inner, sigma=0.1)
+    trace_plain, r_plain = _trace(plain, 5)
+    trace_wrapped, r_wrapped = _trace(wrapped, 5)
+    assert trace_plain == trace_wrapped  # every observation and episode end
+    # ... and the env's generator is exactly where the unwrapped one is.
+    assert plain.np_random.bit_generator.state == wrapped_inner.np_random.bit_generator.state
+    noise = np.array(r_wrapped) - np.array(r_plain)
+    assert np.all(noise != 0)
+    assert abs(noise.std() - 0.1) < 0.02 and abs(noise.mean()) < 0.03
+
+
+def test_uniform_wrapper_seeding():
+    def rewards(env, seed):
+        return _trace(env, seed, n=20)[1]
+
+    a = rewards(UniformRewardNoise(DeepBanditEnv(sigma_interesting=0.0), sigma=1.0), 1)
+    b = rewards(UniformRewardNoise(DeepBanditEnv(sigma_interesting=0.0), sigma=1.0), 1)
+    c = rewards(UniformRewardNoise(DeepBanditEnv(sigma_interesting=0.0), sigma=1.0), 2)
+    assert a == b and a != c
+    # An explicit seed fixes the wrapper's stream whatever reset() is seeded with.
+    d = rewards(UniformRewardNoise(DeepBanditEnv(sigma_interesting=0.0), sigma=1.0, seed=4), 1)
+    e = rewards(UniformRewardNoise(DeepBanditEnv(sigma_interesting=0.0), sigma=1.0, seed=4), 2)
+    env_part = np.array(_trace(DeepBanditEnv(sigma_interesting=0.0), 1, n=20)[1])
+    np.testing.assert_allclose(np.array(d) - env_part, np.array(e) - env_part)
+    with pytest.raises(ValueError, match="sigma"):
+        UniformRewardNoise(DeepBanditEnv(), sigma=-1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# DeepBanditEnv
+# --------------------------------------------------------------------------------------------
+
+
+def test_deep_bandit_passes_check_env_and_is_registered():
+    check_env(gym.make("asrn/DeepBandit-v0").unwrapped, skip_render_check=True)
+    assert "asrn/DeepBandit-v0" in asrn.envs.ENV_IDS
+
+
+def test_deep_bandit_rewards_and_episode_end():
+    env = DeepBanditEnv(n_features=4, mu_boring=0.25, mu_interesting=1.0, sigma_interesting=3.0, episode_length=7)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4,) and obs.dtype == np.float32
+    boring, interesting, observations = [], [], [obs]
+    for t in range(1, 4001):
+        a = BORING if t % 2 else INTERESTING
+        obs, r, term, trunc, info = env.step(a)
+        (interesting if info["interesting"] else boring).append(r)
+        observations.append(obs)
+        assert not term and trunc == (t % 7 == 0)
+        if trunc:
+            obs, _ = env.reset()
+    assert set(boring) == {0.25}
+    # 2000 draws: the standard error of the mean is 3 / sqrt(2000) = 0.07; allow 4 of them.
+    assert abs(np.mean(interesting) - 1.0) < 0.27 and abs(np.std(interesting) - 3.0) < 0.2
+    assert np.unique(np.round(np.array(observations), 6), axis=0).shape[0] == len(observations)
+    with pytest.raises(ValueError, match="action"):
+        env.step(2)
+    with pytest.raises(ValueError, match="sigma_interesting"):
+        DeepBanditEnv(sigma_interesting=-1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# The experiments, tiny
+# --------------------------------------------------------------------------------------------
+
+
+def test_drive_metric_by_hand():
+    from asrn.experiments.drive import BOX, LAST_EPISODES, metric_curve
+
+    assert metric_curve(np.ones(LAST_EPISODES + BOX - 2)).size == 0
+    seconds = np.zeros(60)
+    seconds[30] = 30.0  # one long drive: the max over the last 20 is 30 for episodes 30..49
+    curve = metric_curve(seconds)
+    assert curve.size == 60 - 19 - 29
+    longest = np.array([seconds[max(0, i - 19) : i + 1].max() for i in range(19, 60)])
+    np.testing.assert_allclose(curve, np.convolve(longest, np.ones(30) / 30, mode="valid"))
+    # The last box covers episodes 30..59, of which 30..49 have a longest drive of 30 s.
+    assert curve[-1] == pytest.approx(30.0 * 20 / 30)
+
+
+@pytest.mark.deep
+def test_drive_smoke_end_to_end_with_resume(tmp_path):
+    pytest.importorskip("highway_env")
+    from asrn.cli import main
+    from asrn.experiments.drive import SMOKE, run_seed
+
+    # An interrupted run: stopped after 60 of 120 steps, with a checkpoint.
+    part = run_seed("asrn", 0, out_dir=tmp_path, config=SMOKE, progress=False, stop_after=40)
+    assert not part["finished"] and part["steps"] == 40
+    state = json.loads((tmp_path / "runs/asrn_s0/checkpoint/state.json").read_text())
+    assert state["num_timesteps"] == 40
+    first_episodes = state["episodes"]
+    # The command resumes it (40 more steps, not 80) and runs the other variant from scratch.
+    assert main(["drive", "--smoke", "--variant", "asrn", "uniform", "--seeds", "0", "--out", str(tmp_path),
+                 "--no-progress"]) == 0  # fmt: skip
+    done = json.loads((tmp_path / "runs/asrn_s0/done.json").read_text())
+    assert done["steps"] == SMOKE.steps and done["finished"]
+    with open(tmp_path / "episodes.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == ["variant", "seed", "episode", "steps", "seconds", "crashed", "return"]
+    asrn_rows = [r for r in rows if r["variant"] == "asrn"]
+    assert [int(r["steps"]) for r in asrn_rows[: len(first_episodes)]] == [e["steps"] for e in first_episodes]
+    # Completed episodes plus the one cut short by the interruption account for every step.
+    assert sum(int(r["steps"]) for r in asrn_rows) <= SMOKE.steps
+    assert {r["variant"] for r in rows} == {"asrn", "uniform"}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["variants"]) == {"asrn", "uniform"}
+    assert (tmp_path / "drive.png").stat().st_size > 0
+    assert not (tmp_path / "runs/asrn_s0/checkpoint").exists()
+    # A finished run is not run again.
+    assert run_seed("asrn", 0, out_dir=tmp_path, config=SMOKE, progress=False) == done
+
+
+@pytest.mark.deep
+def test_consultant_tiny(tmp_path):
+    from asrn.experiments.consultant import TINY, run_consultant, run_seed
+
+    summary = run_consultant(tmp_path, seeds=2, config=TINY, workers=1, progress=False)
+    assert set(summary["variants"]) == {"none", "uniform", "asrn"}
+    for entry in summary["variants"].values():
+        est = entry["success_fraction"]
+        assert entry["n_seeds"] == 2 and 0 <= est["low"] <= est["value"] <= est["high"] <= 1
+        assert est["value"] == entry["successes"] / 2
+    assert (tmp_path / "consultant.png").stat().st_size > 0
+    one = run_seed("asrn", 1, **{k: v for k, v in vars(TINY).items()})
+    assert one == run_seed("asrn", 1, **vars(TINY))
+    assert one["asrn_calibrated"] and isinstance(one["success"], bool)
