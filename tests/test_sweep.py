@@ -261,3 +261,16 @@ def test_table_values_are_exact(tmp_path):
     record = json.loads((tmp_path / "s" / "units" / "c3-s0.json").read_text())
     assert rows[3]["q_right_mean"] == record["result"]["q_right_mean"]
     assert np.isfinite(rows[3]["q_right_mean"])
+
+
+@pytest.mark.deep
+def test_deep_experiments_are_registered_and_validated():
+    for name in ("consultant", "drive"):
+        spec = parse_spec({"experiment": name, "seeds": [0], "grid": {"variant": ["none", "uniform", "asrn"]}})
+        assert spec.n_cells == 3
+        with pytest.raises(ValueError, match="variant must be one of"):
+            parse_spec({"experiment": name, "seeds": [0], "params": {"variant": "bogus"}})
+    with pytest.raises(ValueError, match="net_arch"):
+        parse_spec({"experiment": "drive", "seeds": [0], "params": {"net_width": 0}})
+    with pytest.raises(ValueError, match="params.steps: must be of type int"):
+        parse_spec({"experiment": "consultant", "seeds": [0], "params": {"steps": "many"}})

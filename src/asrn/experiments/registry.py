@@ -109,6 +109,8 @@ def get_experiment(name: str) -> Experiment:
                 f"experiment {name!r} needs a dependency that is not installed ({err}); "
                 "install the 'deep' extra: pip install 'asrn[deep]'"
             ) from err
+    if name not in _REGISTRY and name in _LAZY:
+        raise ValueError(f"experiment {name!r} is unavailable here: install the 'deep' extra: pip install 'asrn[deep]'")
     if name not in _REGISTRY:
         raise ValueError(f"unknown experiment {name!r} (known: {', '.join(experiment_names())})")
     return _REGISTRY[name]
@@ -286,3 +288,6 @@ register_experiment(
         description="synthetic seeded draws, optional sleep and failure: exercises the sweep machinery",
     )
 )
+
+register_lazy("consultant", "asrn.experiments.consultant")
+register_lazy("drive", "asrn.experiments.registry_deep")

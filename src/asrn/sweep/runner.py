@@ -80,8 +80,9 @@ def execute_unit(experiment: str, params: dict[str, Any], seed: int, spawn_key: 
     _one_thread_per_unit()
     try:
         exp = get_experiment(experiment)
-        result = exp.run(exp.make_params(params), np.random.SeedSequence(seed, spawn_key=spawn_key))
-        result = _check_result(result, params)
+        # The bare int under seeding="common", so that a unit equals a direct call with its seed.
+        seed_arg = np.random.SeedSequence(seed, spawn_key=spawn_key) if spawn_key else seed
+        result = _check_result(exp.run(exp.make_params(params), seed_arg), params)
         record = {"status": "ok", "result": result, "error": "", "traceback": ""}
     except Exception as err:  # a unit's failure is data, the sweep goes on
         record = {"status": "failed", "result": {}, "error": _one_line(err), "traceback": traceback.format_exc()}
@@ -109,10 +110,13 @@ def _check_result(result: Any, params: dict[str, Any]) -> dict[str, Any]:
     for key, value in result.items():
         if not isinstance(key, str) or not key.isidentifier():
             raise TypeError(f"result key {key!r} is not an identifier")
-        if key in RESERVED_COLUMNS or key in params:
-            raise TypeError(f"result key {key!r} clashes with a table column of the same name")
         if isinstance(value, np.generic):
             value = value.item()
+        # Experiments often echo their variant or seed; the table has those columns already.
+        if key == "seed" or (key in params and value == params[key]):
+            continue
+        if key in RESERVED_COLUMNS or key in params:
+            raise TypeError(f"result key {key!r} clashes with a table column of the same name")
         if not isinstance(value, bool | int | float | str):
             raise TypeError(f"result {key!r} is {type(value).__name__}, expected int, float, bool or str")
         out[key] = value
