@@ -166,6 +166,15 @@ def test_failing_unit_recorded_others_go_on(tmp_path, capsys):
     assert ok_file.stat().st_mtime_ns == before
 
 
+def test_crashed_worker_fails_only_its_unit(tmp_path):
+    spec = {"experiment": "probe", "seeds": [0, 1, 2, 3], "params": {"crash_seed": 1, "sleep": 0.02}}
+    summary = run_sweep(spec, tmp_path / "out", workers=2, progress=False)
+    rows, _ = read_results(tmp_path / "out")
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok", "ok"]
+    assert rows[1]["error"].startswith("worker process died while running this unit")
+    assert summary.failed == 1
+
+
 # --------------------------------------------------------------------------------------------
 # The directory: refusals and resume
 # --------------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ Registered here:
 from __future__ import annotations
 
 import importlib
+import os
 import time
 import typing
 from collections.abc import Callable
@@ -260,6 +261,9 @@ class ProbeParams:
     """Seconds to sleep before returning (to make a unit slow)."""
     fail_seed: int = -1
     """Raise ``RuntimeError`` when the unit's seed equals this (-1: never)."""
+    crash_seed: int = -1
+    """End the worker process abruptly (``os._exit``) when the unit's seed equals this (-1: never),
+    as a crash in native code or the out-of-memory killer would."""
     label: str = ""
 
     def __post_init__(self) -> None:
@@ -268,12 +272,15 @@ class ProbeParams:
         check_int("draws", self.draws, minimum=1)
         check_real("sleep", self.sleep, low=0.0, high=3600.0)
         check_int("fail_seed", self.fail_seed, minimum=-1)
+        check_int("crash_seed", self.crash_seed, minimum=-1)
 
 
 def run_probe(params: ProbeParams, seed: int | np.random.SeedSequence) -> dict[str, Scalar]:
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     if params.fail_seed >= 0 and ss.entropy == params.fail_seed:
         raise RuntimeError(f"probe asked to fail on seed {params.fail_seed}")
+    if params.crash_seed >= 0 and ss.entropy == params.crash_seed:
+        os._exit(70)
     if params.sleep > 0:
         time.sleep(params.sleep)
     x = params.loc + params.scale * np.random.default_rng(ss).standard_normal(params.draws)

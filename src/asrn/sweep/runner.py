@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import sys
@@ -136,6 +137,13 @@ def default_workers() -> int:
 
 
 def _local(experiment: str, units: list[Unit], workers: int) -> Iterator[tuple[Unit, dict[str, Any]]]:
+    """Units on a process pool; a worker that dies takes down only the unit it ran.
+
+    When a worker dies (killed, out of memory, a crash in native code) the pool breaks and which
+    unit it ran is unknown. The units left are then rerun on a pool of one worker, which runs them
+    in submission order: the next break there names its unit exactly, which is recorded as failed,
+    and the sweep goes back to all its workers.
+    """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -143,22 +151,34 @@ def _local(experiment: str, units: list[Unit], workers: int) -> Iterator[tuple[U
     # "spawn": workers start clean, with no copy of the driver's threads or locks (numba and
     # BLAS thread pools do not survive a fork reliably).
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(execute_unit, experiment, u.params, u.seed, u.spawn_key): u for u in units}
-        try:
-            for fut in as_completed(futures):
-                unit = futures[fut]
-                try:
-                    record = fut.result()
-                except BrokenProcessPool as err:
-                    # A worker died (killed, out of memory, a crash in native code); which unit it
-                    # ran is unknown, so every unit left is recorded failed and --resume reruns them.
-                    record = {"status": "failed", "result": {}, "error": f"worker process died: {err}"}
-                    record.update(traceback="", seconds=0.0)
-                yield unit, record
-        finally:
-            for fut in futures:
-                fut.cancel()
+    remaining = list(units)
+    size = workers
+    while remaining:
+        broken = False
+        with ProcessPoolExecutor(max_workers=size, mp_context=ctx) as pool:
+            futures = {pool.submit(execute_unit, experiment, u.params, u.seed, u.spawn_key): u for u in remaining}
+            try:
+                for fut in as_completed(futures):
+                    try:
+                        record = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        break
+                    unit = futures[fut]
+                    remaining.remove(unit)
+                    yield unit, record
+            finally:
+                for fut in futures:
+                    fut.cancel()
+        if not broken:
+            return
+        if size > 1:
+            size = 1
+            continue
+        culprit = remaining.pop(0)
+        error = "worker process died while running this unit (killed, out of memory, or a crash in native code)"
+        yield culprit, {"status": "failed", "result": {}, "error": error, "traceback": "", "seconds": 0.0}
+        size = workers
 
 
 def _ray(
@@ -183,7 +203,11 @@ def _ray(
         task = ray.remote(num_cpus=1, max_retries=0)(execute_unit)
         pending = {task.remote(experiment, u.params, u.seed, u.spawn_key): u for u in units}
         while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
+            # Take every result that is ready (at least one), not one per call: with thousands of
+            # small units a call per unit would dominate.
+            first, rest = ray.wait(list(pending), num_returns=1)
+            more = ray.wait(rest, num_returns=len(rest), timeout=0)[0] if rest else []
+            done = first + more
             for ref in done:
                 unit = pending.pop(ref)
                 try:
@@ -290,6 +314,16 @@ def _load_finished(units_dir: Path, units: list[Unit], experiment: str) -> dict[
         ):
             records[unit.uid] = record
     return records
+
+
+def _write_unit(path: Path, record: dict[str, Any]) -> None:
+    # Temporary file + os.replace: a killed driver leaves either no file or a complete one. No
+    # fsync (it would cost more than a small unit's run): after a power cut a unit file may be
+    # empty, which _load_finished finds unreadable, deletes and reruns.
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(record, fh, indent=1)
+    os.replace(tmp, path)
 
 
 def _unit_record(experiment: str, unit: Unit, outcome: dict[str, Any]) -> dict[str, Any]:
@@ -447,7 +481,7 @@ def run_sweep(
         try:
             for unit, outcome in runner:
                 record = _unit_record(spec.experiment, unit, outcome)
-                write_json_atomic(units_dir / f"{unit.uid}.json", record)
+                _write_unit(units_dir / f"{unit.uid}.json", record)
                 records[unit.uid] = record
                 if record["status"] != "ok":
                     failed += 1
