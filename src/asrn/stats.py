@@ -41,7 +41,7 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> Estimat
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return Estimate(p, max(0.0, centre - half), min(1.0, centre + half), "wilson")
+    return Estimate(p, float(max(0.0, centre - half)), float(min(1.0, centre + half)), "wilson")
 
 
 def bootstrap_ci(

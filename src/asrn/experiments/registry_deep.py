@@ -79,6 +79,7 @@ def _mirror(name: str, config_cls: type, skip: tuple[str, ...], extra: list[tupl
 
 _DRIVE_SKIP = ("calibration", "net_arch")
 
+
 def _drive_config(params: Any):
     values = {f.name: getattr(params, f.name) for f in fields(_drive.DriveConfig) if f.name not in _DRIVE_SKIP}
     return _drive.DriveConfig(
@@ -87,10 +88,12 @@ def _drive_config(params: Any):
         net_arch=(params.net_width,) * params.net_depth,
     )
 
+
 def _check_drive(params: Any) -> None:
     if params.calibration < 0:
         raise ValueError(f"calibration must be 0 (auto) or >= n_bins, got {params.calibration}")
     _drive_config(params)
+
 
 DriveParams = _mirror(
     "DriveParams",
@@ -109,12 +112,14 @@ DriveParams.__doc__ = (
     "calibration 0 for auto) and out_dir, where the run keeps its checkpoints on the worker."
 )
 
+
 def run_drive(params: Any, seed: int | np.random.SeedSequence) -> dict[str, Any]:
     """One run of :func:`asrn.experiments.drive.run_seed` (resuming from its own checkpoint)."""
     result = _drive.run_seed(
         params.variant, _int_seed(seed), out_dir=params.out_dir, config=_drive_config(params), progress=False
     )
     return _scalars(result)
+
 
 register_experiment(
     Experiment(

@@ -240,7 +240,17 @@ def write_summary_csv(path: Path, summaries: list[MetricSummary], grid: list[str
                 for stat, est in cs.estimates.items():
                     vals = [cs.values[k] for k in grid]
                     writer.writerow(
-                        [s.name, cs.cell, *vals, cs.n, stat, repr(est.value), repr(est.low), repr(est.high), est.method]
+                        [
+                            s.name,
+                            cs.cell,
+                            *vals,
+                            cs.n,
+                            stat,
+                            repr(float(est.value)),
+                            repr(float(est.low)),
+                            repr(float(est.high)),
+                            est.method,
+                        ]
                     )
     return path
 
