@@ -199,6 +199,45 @@ def _normals_kernel(root0, root1, n_streams, n_draws, zx, zratio, zf, zr):
 
 
 @njit
+def _stable_argsort(v):
+    """Indices that sort ``v`` (finite, >= 0) ascending, ties in arrival order.
+
+    An LSD radix sort on the IEEE-754 bits, which are ordered like the values for non-negative
+    doubles; radix sorting is stable by construction and, for the ~1000 samples of a calibration,
+    several times faster than a comparison merge sort. Byte passes on which all keys agree are
+    skipped.
+    """
+    n = v.shape[0]
+    # Keys travel with their indices so that every pass reads them in order.
+    keys = v.copy().view(np.uint64)
+    keys_tmp = np.empty(n, dtype=np.uint64)
+    idx = np.arange(n)
+    tmp = np.empty(n, dtype=np.int64)
+    count = np.empty(256, dtype=np.int64)
+    for byte in range(8):
+        shift = _U64(8 * byte)
+        count[:] = 0
+        for j in range(n):
+            count[np.intp((keys[j] >> shift) & _U64(0xFF))] += 1
+        if count.max() == n:
+            continue
+        pos = 0
+        for c in range(256):
+            k = count[c]
+            count[c] = pos
+            pos += k
+        for j in range(n):
+            key = keys[j]
+            c = np.intp((key >> shift) & _U64(0xFF))
+            keys_tmp[count[c]] = key
+            tmp[count[c]] = idx[j]
+            count[c] += 1
+        idx, tmp = tmp, idx
+        keys, keys_tmp = keys_tmp, keys
+    return idx
+
+
+@njit
 def _fit_into(v, r, n_bins, uniform, edges, noise):
     """Fit ASRN on ``(v, r)`` (paper eqs. 2-3); write the edges and ``N_b`` into the given arrays.
 
@@ -210,7 +249,7 @@ def _fit_into(v, r, n_bins, uniform, edges, noise):
     K = v.shape[0]
     S = np.zeros(n_bins)
     if not uniform:
-        order = np.argsort(v, kind="mergesort")
+        order = _stable_argsort(v)
         step = K // n_bins
         for b in range(n_bins):
             edges[b] = v[order[b * step]]
@@ -254,11 +293,15 @@ def _fit_into(v, r, n_bins, uniform, edges, noise):
 
 @njit(inline="always")
 def _bin_of(v, edges, n_bins):
-    """The largest ``b`` with ``edges[b] <= v``; 0 below every edge (the top bin is open)."""
-    for b in range(n_bins - 1, 0, -1):
-        if edges[b] <= v:
-            return b
-    return 0
+    """The largest ``b`` with ``edges[b] <= v``; 0 below every edge (the top bin is open).
+
+    Edges ascend, so that ``b`` is the count of edges ``1..B-1`` at or below ``v``: counted without
+    branches, since where ``v`` falls is unpredictable from one pull to the next.
+    """
+    b = 0
+    for j in range(1, n_bins):
+        b += edges[j] <= v
+    return b
 
 
 @njit(cache=True)
@@ -276,6 +319,75 @@ def _fit_kernel(v, r, n_bins, uniform):
 # --------------------------------------------------------------------------------------------
 # The simulation kernel
 # --------------------------------------------------------------------------------------------
+
+
+@njit(inline="always")
+def _pull(q0, q1, eps, mu0, mu1, sd0, sd1, gamma, boot_max, s0, s1, s2, s3, zx, zratio, zf, zr):
+    """Act (epsilon-greedy, epsilon already decayed) and draw the reward.
+
+    Returns the greedy preference before the update, the arm, its Q, the raw reward, the rest of
+    the TD target ``gamma * B - Q(a)`` and the generator state.
+    """
+    greedy = q1 > q0
+    # One uniform decides both: given u < eps, u / eps is uniform, so u < eps / 2 is the fair
+    # coin of the random arm.
+    u, s0, s1, s2, s3 = _uniform(s0, s1, s2, s3)
+    if u < eps:
+        arm = 1 if u < 0.5 * eps else 0
+    else:
+        arm = 1 if greedy else 0
+    if arm == 1:
+        q_a, r, sd = q1, mu1, sd1
+    else:
+        q_a, r, sd = q0, mu0, sd0
+    if sd > 0.0:
+        z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zratio, zf, zr)
+        r = r + sd * z
+    boot = max(q0, q1) if boot_max else q_a
+    return greedy, arm, q_a, r, gamma * boot - q_a, s0, s1, s2, s3
+
+
+@njit(inline="always")
+def _record(
+    blk,
+    a,
+    t,
+    greedy,
+    loss,
+    r,
+    q0,
+    q1,
+    mode,
+    n_right,
+    loss_right,
+    loss_left,
+    windows,
+    win_stats,
+    tr_reward,
+    tr_right,
+    tr_loss,
+    tr_q,
+):
+    """Per-pull records: block partial sums, per-agent window sums, traces."""
+    if greedy:
+        n_right[blk, t] += 1
+        loss_right[blk, t] += loss
+    else:
+        loss_left[blk, t] += loss
+    for w in range(windows.shape[0]):
+        if windows[w, 0] <= t < windows[w, 1]:
+            if greedy:
+                win_stats[a, w, 0] += loss
+                win_stats[a, w, 1] += 1.0
+            else:
+                win_stats[a, w, 2] += loss
+                win_stats[a, w, 3] += 1.0
+    if mode == 2:
+        tr_reward[a, t] = r
+        tr_right[a, t] = greedy
+        tr_loss[a, t] = loss
+        tr_q[a, t, 0] = q0
+        tr_q[a, t, 1] = q1
 
 
 @njit(parallel=True, cache=True)
@@ -319,7 +431,6 @@ def _simulate_kernel(
     n_agents = q_final.shape[0]
     n_blocks = (n_agents + block_size - 1) // block_size
     apply_from = wait + calibration
-    n_windows = windows.shape[0]
     for blk in prange(n_blocks):
         vbuf = np.empty(calibration)
         rbuf = np.empty(calibration)
@@ -345,68 +456,104 @@ def _simulate_kernel(
                 z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zratio, zf, zr)
                 q1 = init_scale * z
             eps = eps0
-            any_noise = False
-            for t in range(n_pulls):
+            # Three phases, each its own loop so that no pull tests which phase it is in: plain
+            # pulls (all of them without ASRN), calibration pulls (record v and r), noised pulls.
+            calib_from = min(wait, n_pulls) if asrn_on else n_pulls
+            calib_to = min(apply_from, n_pulls) if asrn_on else n_pulls
+            for t in range(calib_from):
                 eps *= decay
-                greedy = q1 > q0
-                # One uniform decides both: given u < eps, u / eps is uniform, so u < eps / 2 is
-                # the fair coin of the random arm.
-                u, s0, s1, s2, s3 = _uniform(s0, s1, s2, s3)
-                if u < eps:
-                    arm = 1 if u < 0.5 * eps else 0
-                else:
-                    arm = 1 if greedy else 0
-                if arm == 1:
-                    q_a, m, sd = q1, mu1, sd1
-                else:
-                    q_a, m, sd = q0, mu0, sd0
-                r = m
-                if sd > 0.0:
-                    z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zratio, zf, zr)
-                    r = m + sd * z
-                boot = max(q0, q1) if boot_max else q_a
-                rest = gamma * boot - q_a
-                r_used = r
-                if asrn_on and t >= wait:
-                    v = abs(alpha * (r + rest))
-                    if t >= apply_from:
-                        if any_noise:
-                            nb = noise[_bin_of(v, edges, n_bins)]
-                            if nb > 0.0:
-                                z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zratio, zf, zr)
-                                r_used = r + nb * z
-                    else:
-                        vbuf[t - wait] = v
-                        rbuf[t - wait] = r
-                        if t == apply_from - 1:
-                            _fit_into(vbuf, rbuf, n_bins, uniform, edges, noise)
-                            any_noise = noise.max() > 0.0
-                step = alpha * (r_used + rest)
-                if arm == 1:
-                    q1 = q_a + step
-                else:
-                    q0 = q_a + step
+                greedy, arm, q_a, r, rest, s0, s1, s2, s3 = _pull(
+                    q0, q1, eps, mu0, mu1, sd0, sd1, gamma, boot_max, s0, s1, s2, s3, zx, zratio, zf, zr
+                )
+                step = alpha * (r + rest)
+                q0, q1 = (q0, q_a + step) if arm == 1 else (q_a + step, q1)
                 if mode >= 1:
-                    loss = abs(step)
-                    if greedy:
-                        n_right[blk, t] += 1
-                        loss_right[blk, t] += loss
-                    else:
-                        loss_left[blk, t] += loss
-                    for w in range(n_windows):
-                        if windows[w, 0] <= t < windows[w, 1]:
-                            if greedy:
-                                win_stats[a, w, 0] += loss
-                                win_stats[a, w, 1] += 1.0
-                            else:
-                                win_stats[a, w, 2] += loss
-                                win_stats[a, w, 3] += 1.0
-                    if mode == 2:
-                        tr_reward[a, t] = r
-                        tr_right[a, t] = greedy
-                        tr_loss[a, t] = loss
-                        tr_q[a, t, 0] = q0
-                        tr_q[a, t, 1] = q1
+                    _record(
+                        blk,
+                        a,
+                        t,
+                        greedy,
+                        abs(step),
+                        r,
+                        q0,
+                        q1,
+                        mode,
+                        n_right,
+                        loss_right,
+                        loss_left,
+                        windows,
+                        win_stats,
+                        tr_reward,
+                        tr_right,
+                        tr_loss,
+                        tr_q,
+                    )
+            for t in range(calib_from, calib_to):
+                eps *= decay
+                greedy, arm, q_a, r, rest, s0, s1, s2, s3 = _pull(
+                    q0, q1, eps, mu0, mu1, sd0, sd1, gamma, boot_max, s0, s1, s2, s3, zx, zratio, zf, zr
+                )
+                step = alpha * (r + rest)
+                vbuf[t - wait] = abs(step)
+                rbuf[t - wait] = r
+                q0, q1 = (q0, q_a + step) if arm == 1 else (q_a + step, q1)
+                if mode >= 1:
+                    _record(
+                        blk,
+                        a,
+                        t,
+                        greedy,
+                        abs(step),
+                        r,
+                        q0,
+                        q1,
+                        mode,
+                        n_right,
+                        loss_right,
+                        loss_left,
+                        windows,
+                        win_stats,
+                        tr_reward,
+                        tr_right,
+                        tr_loss,
+                        tr_q,
+                    )
+            if asrn_on and n_pulls >= apply_from:
+                _fit_into(vbuf, rbuf, n_bins, uniform, edges, noise)
+            for t in range(calib_to, n_pulls):
+                eps *= decay
+                greedy, arm, q_a, r, rest, s0, s1, s2, s3 = _pull(
+                    q0, q1, eps, mu0, mu1, sd0, sd1, gamma, boot_max, s0, s1, s2, s3, zx, zratio, zf, zr
+                )
+                # v from the raw reward (paper eq. 1) picks the bin; the update uses r' (eq. 4).
+                nb = noise[_bin_of(abs(alpha * (r + rest)), edges, n_bins)]
+                r_used = r
+                if nb > 0.0:
+                    z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3, zx, zratio, zf, zr)
+                    r_used = r + nb * z
+                step = alpha * (r_used + rest)
+                q0, q1 = (q0, q_a + step) if arm == 1 else (q_a + step, q1)
+                if mode >= 1:
+                    _record(
+                        blk,
+                        a,
+                        t,
+                        greedy,
+                        abs(step),
+                        r,
+                        q0,
+                        q1,
+                        mode,
+                        n_right,
+                        loss_right,
+                        loss_left,
+                        windows,
+                        win_stats,
+                        tr_reward,
+                        tr_right,
+                        tr_loss,
+                        tr_q,
+                    )
             q_final[a, 0] = q0
             q_final[a, 1] = q1
 
