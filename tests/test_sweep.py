@@ -99,6 +99,12 @@ def test_malformed_spec_refused_by_cli_before_anything_runs(tmp_path, capsys):
         load_spec(bad_toml)
 
 
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "examples" / "sweeps").glob("*.toml")))
+def test_example_specs_are_valid(path):
+    spec = load_spec(path)
+    assert spec.units() and spec.name == path.stem
+
+
 def test_linspace_grid_and_units():
     data = _spec(seeds=2)
     data["grid"] = {"sigma_right": {"start": 0.0, "stop": 1.0, "num": 6}, "n_bins": [5, 7]}
@@ -197,7 +203,7 @@ def test_existing_dir_and_changed_spec_refused(tmp_path):
 
 
 def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
-    spec = _write(tmp_path, BANDIT.format(seeds=8, pulls=2000))  # 32 units of ~50 ms
+    spec = _write(tmp_path, BANDIT.format(seeds=6, pulls=2000))  # 24 units of ~50 ms
     reference = tmp_path / "reference"
     run_sweep(load_spec(spec), reference, workers=2, progress=False)
 
@@ -206,7 +212,7 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
     # Its own session, so that the SIGKILL reaches the pool's workers too, as a killed job's would.
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
-    while len(list((out / "units").glob("c*.json"))) < 6:
+    while len(list((out / "units").glob("c*.json"))) < 4:
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline, "no units finished"
         time.sleep(0.05)
@@ -214,14 +220,14 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
     proc.wait()
     proc.stderr.close()
     done = len(list((out / "units").glob("c*.json")))
-    assert 6 <= done < 32
+    assert 4 <= done < 24
     assert not (out / "results.csv").exists()
     # A unit file half-written when the kill came: never renamed into place, so discarded.
-    (out / "units" / ".c0-s15.json.tmp4242").write_text('{"uid": "c0-s1')
+    (out / "units" / ".c0-s5.json.tmp4242").write_text('{"uid": "c0-s1')
 
     res = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    assert f"{done} already finished, {32 - done} run" in res.stdout
+    assert f"{done} already finished, {24 - done} run" in res.stdout
     assert not list((out / "units").glob(".*tmp*"))
     assert (out / "results.csv").read_bytes() == (reference / "results.csv").read_bytes()
 

@@ -94,6 +94,9 @@ def execute_unit(experiment: str, params: dict[str, Any], seed: int, spawn_key: 
 def _one_thread_per_unit() -> None:
     # A sweep runs one unit per core; a unit that also spread over every core (numba's prange)
     # would oversubscribe the machine. Results do not depend on the thread count.
+    if "numba" not in sys.modules:
+        os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # read when numba is first imported
+        return
     import numba
 
     if numba.get_num_threads() != 1:
@@ -474,7 +477,7 @@ def run_sweep(
     failed = 0
     if todo:
         if backend == "local":
-            runner = _local(spec.experiment, todo, workers)
+            runner = _local(spec.experiment, todo, min(workers, len(todo)))
         else:
             runner = _ray(spec.experiment, todo, workers, address)
         bar = _progress(len(units), len(reused), progress, spec)
