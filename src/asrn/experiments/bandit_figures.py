@@ -89,9 +89,12 @@ class TrapFigure:
     pulls: int = 400
     arms: BanditArms = BanditArms(0.0, 0.5, 1.0, 7.0)
     learner: TabularConfig = TabularConfig(epsilon=0.0)
+    candidates: int = 1000
+    """Agents run to find one that enters and leaves the trap (the figure shows one)."""
 
     def __post_init__(self) -> None:
         check_int("pulls", self.pulls, minimum=1)
+        check_int("candidates", self.candidates, minimum=1)
 
 
 @dataclass(frozen=True)
@@ -445,8 +448,8 @@ def run_fig23(
 def trap_events(q: np.ndarray) -> tuple[list[int], list[int]]:
     """Pulls after which the greedy preference flips: into the trap (right -> left) and out of it.
 
-    ``q`` has shape ``(pulls, 2)``, Q after each pull; the preference before pull 0 is taken from
-    the first row's predecessor, the initial Q, which the caller prepends.
+    ``q`` has shape ``(1 + pulls, 2)``: the initial Q, then Q after each pull; pull indices count
+    from 0.
     """
     right = q[:, 1] > q[:, 0]
     flips = np.flatnonzero(right[1:] != right[:-1]) + 1
@@ -456,25 +459,42 @@ def trap_events(q: np.ndarray) -> tuple[list[int], list[int]]:
 
 
 def run_fig4(preset: BanditPreset, fig_dir: Path, seed: int, progress: Progress = lambda n: None) -> dict[str, Any]:
-    """Fig 4: one agent's Q_right and Q_left, no exploration; entries into and exits from the trap."""
-    fig = preset.fig4
-    run = simulate(fig.learner, fig.arms, 1, fig.pulls, seed=figure_seed(seed, "fig4"), record="trace")
-    progress(fig.pulls)
-    q = run.q[:, 0]
-    write_csv(fig_dir / "fig4.csv", {"pull": np.arange(fig.pulls), "q_right": q[:, 1], "q_left": q[:, 0]})
+    """Fig 4: one agent's Q_right and Q_left without exploration, its entries into and exits from the trap.
+
+    One run of 400 pulls enters the trap only sometimes, so ``candidates`` agents run and the figure
+    shows the first of them (by index) that enters the trap in the first half of the pulls and
+    later leaves it (else the first that enters and leaves, else the first that enters, else
+    agent 0); how often agents do so is reported with Wilson intervals.
+    """
     from asrn.learners.tabular import initial_q
 
+    fig = preset.fig4
+    run = simulate(fig.learner, fig.arms, fig.candidates, fig.pulls, seed=figure_seed(seed, "fig4"), record="trace")
+    progress(fig.candidates * fig.pulls)
     q0 = initial_q(fig.learner, fig.arms, 1, np.random.default_rng(0))
-    entries, exits = trap_events(np.vstack([q0, q]))
+    events = [trap_events(np.vstack([q0, run.q[:, a]])) for a in range(fig.candidates)]
+    entered = [bool(e) for e, _ in events]
+    left_again = [bool(e) and any(x > e[0] for x in xs) for e, xs in events]
+    early = [ok and events[a][0][0] < fig.pulls // 2 for a, ok in enumerate(left_again)]
+    shown = next((a for flags in (early, left_again, entered) for a, ok in enumerate(flags) if ok), 0)
+    q = run.q[:, shown]
+    write_csv(fig_dir / "fig4.csv", {"pull": np.arange(fig.pulls), "q_right": q[:, 1], "q_left": q[:, 0]})
+    first_entries = [e[0] for e, _ in events if e]
     summary = {
         "figure": "fig4",
         "preset": preset.name,
         "agents": 1,
+        "candidates": fig.candidates,
+        "agent": shown,
+        "selection": "first agent entering the trap in the first half of the pulls and leaving it later",
         "pulls": fig.pulls,
         "arms": asdict(fig.arms),
         "learner": asdict(fig.learner),
-        "trap_entries": entries,
-        "trap_exits": exits,
+        "trap_entries": events[shown][0],
+        "trap_exits": events[shown][1],
+        "fraction_entering_trap": _fraction(sum(entered), fig.candidates),
+        "fraction_entering_and_leaving": _fraction(sum(left_again), fig.candidates),
+        "median_first_entry_pull": float(np.median(first_entries)) if first_entries else None,
     }
     return _write_summary(fig_dir, summary)
 
@@ -562,7 +582,8 @@ def run_fig5(
         "agent_steps": grid.agent_steps,
         "wall_time_s": wall,
         "agent_steps_per_s": grid.agent_steps / wall,
-        "border_sigma_right": [fig5_border(sr, f) for f in frac],
+        # null where a row never falls below one half (the border lies beyond the grid)
+        "border_sigma_right": [None if math.isnan(b) else b for b in (fig5_border(sr, f) for f in frac)],
         "regions": regions,
     }
     return _write_summary(fig_dir, summary)
@@ -652,7 +673,7 @@ def plot_fig4(fig_dir: Path) -> list[Path]:
         ax.axvline(t, color="red", ls=":", lw=1, label="enters trap" if i == 0 else None)
     for i, t in enumerate(summary["trap_exits"]):
         ax.axvline(t, color="green", ls=":", lw=1, label="leaves trap" if i == 0 else None)
-    ax.set_title("Q table values without ASRN")
+    ax.set_title(f"Q table values without ASRN (agent {summary['agent']})")
     ax.legend(loc="upper center")
     return _save(fig, fig_dir, "fig4")
 
@@ -678,6 +699,9 @@ def plot_fig5(fig_dir: Path, name: str = "fig5") -> list[Path]:
         interpolation="nearest",
     )
     fig.colorbar(im, ax=ax)
+    # Ticks as in the published figure: every 4 on the right arm, every 2 on the left.
+    ax.set_xticks(np.arange(0.0, sr[-1] + dr / 2, 4.0))
+    ax.set_yticks(np.arange(2.0, sl[-1] + dl / 2, 2.0))
     ax.set_xlabel("Right arm", fontsize=18)
     ax.set_ylabel("Left arm", fontsize=18)
     if summary.get("asrn"):

@@ -143,7 +143,7 @@ def run_figures(preset, figures: list[str], out: Path, seed: int, progress: bool
     steps = {
         "fig1": 2 * preset.fig1.agents * preset.fig1.pulls,
         "fig2": 2 * preset.fig2.agents * preset.fig2.pulls,
-        "fig4": preset.fig4.pulls,
+        "fig4": preset.fig4.candidates * preset.fig4.pulls,
         "fig5": preset.fig5.agent_steps,
         "fig5-asrn": preset.fig5.agent_steps,
     }
@@ -305,9 +305,10 @@ def _row(outcome: Outcome, summary: dict[str, Any]) -> dict[str, str]:
 def _fig4_rows(summary: dict[str, Any]) -> list[dict[str, str]]:
     entries, exits = summary["trap_entries"], summary["trap_exits"]
     qualitative = bool(entries) and any(x > entries[0] for x in exits)
-    return [
+    n = summary.get("candidates", 1)
+    rows = [
         {
-            "quantity": "pulls where the agent enters the trap (Q_r < Q_l)",
+            "quantity": f"pulls where the agent shown (agent {summary.get('agent', 0)}) enters the trap (Q_r < Q_l)",
             "published": "40",
             "measured [95% CI]": ", ".join(map(str, entries)) or "none",
             "consistent": "-",
@@ -322,23 +323,46 @@ def _fig4_rows(summary: dict[str, Any]) -> list[dict[str, str]]:
             "quantity": "enters the trap early, leaves it later",
             "published": "yes",
             "measured [95% CI]": "yes" if qualitative else "no",
-            "consistent": "yes" if qualitative else "no (one agent: other seeds differ)",
+            "consistent": "yes" if qualitative else "no",
         },
     ]
+    for key, label in (
+        ("fraction_entering_trap", "fraction of agents entering the trap"),
+        ("fraction_entering_and_leaving", "fraction entering and leaving it"),
+    ):
+        if key in summary:
+            e = summary[key]
+            rows.append(
+                {
+                    "quantity": f"{label} within {summary['pulls']} pulls ({n} agents)",
+                    "published": "- (one agent shown)",
+                    "measured [95% CI]": f"{_fmt(e['value'])} [{_fmt(e['low'])}, {_fmt(e['high'])}]",
+                    "consistent": "-",
+                }
+            )
+    return rows
+
+
+def _border_picks(summary: dict[str, Any]) -> list[int]:
+    n = len(summary["grid"]["sigma_left"])
+    return sorted({0, n // 4, n // 2, (3 * n) // 4, n - 1})
 
 
 def _border_rows(plain: dict[str, Any] | None, noised: dict[str, Any] | None) -> list[dict[str, str]]:
     source = plain or noised
     assert source is not None
     sl = source["grid"]["sigma_left"]
-    picks = sorted({0, len(sl) // 4, len(sl) // 2, (3 * len(sl)) // 4, len(sl) - 1})
+    picks = _border_picks(source)
     rows = []
     for i in picks:
         row = {"sigma_left": f"{sl[i]:g}"}
+        beyond = f"> {source['grid']['sigma_right'][-1]:g} (beyond the grid)"
         if plain:
-            row["border sigma_right, no ASRN"] = _fmt(plain["border_sigma_right"][i], 2)
+            b = plain["border_sigma_right"][i]
+            row["border sigma_right, no ASRN"] = beyond if b is None else _fmt(b, 2)
         if noised:
-            row["border sigma_right, ASRN"] = _fmt(noised["border_sigma_right"][i], 2)
+            b = noised["border_sigma_right"][i]
+            row["border sigma_right, ASRN"] = beyond if b is None else _fmt(b, 2)
         rows.append(row)
     return rows
 
@@ -374,7 +398,9 @@ _TEXT = {
     "(smoothed; a curve stops where its group is empty). Levels are pooled over agent-pulls in a window, with "
     "bootstrap intervals resampling agents.",
     "fig4": "One agent, no exploration. Dotted lines mark the pulls after which its greedy preference flips. The "
-    "published run is one draw: its pulls (40, 320) are not expected again, only the pattern.",
+    "published run is one draw: its pulls (40, 320) are not expected again, only the pattern. Most agents never "
+    "enter the trap within 400 pulls, so many run and the figure shows the first (by index) that enters the "
+    "trap and leaves it again; the table says how often that happens.",
     "fig5": "Agents preferring right after the last pull, per (sigma_left, sigma_right) cell, without ASRN. Wilson "
     "intervals pool the agents of a region's cells. The border is the sigma_right where a row's fraction first "
     "falls below 1/2.",
@@ -416,10 +442,9 @@ def write_reproduce_report(out: Path) -> tuple[Path, Path]:
             table = [_row(o, s) for o in OUTCOMES[f]]
             if f == "fig5":
                 border = _border_rows(s, None)
-                values = [
-                    float(r["border sigma_right, no ASRN"]) for r in border if r["border sigma_right, no ASRN"] != "n/a"
-                ]
-                moving = all(b >= a for a, b in zip(values, values[1:], strict=False)) and len(values) > 1
+                # A row whose border lies beyond the grid counts as further right than any inside it.
+                values = [math.inf if b is None else b for b in (s["border_sigma_right"][i] for i in _border_picks(s))]
+                moving = all(b >= a for a, b in zip(values, values[1:], strict=False)) and math.isfinite(values[0])
                 table.append(
                     {
                         "quantity": "border moves right as sigma_left grows: "
