@@ -200,6 +200,15 @@ def test_existing_dir_and_changed_spec_refused(tmp_path):
         run_sweep(_spec(seeds=1), tmp_path / "other", workers=1, progress=False)
     summary = run_sweep(_spec(seeds=1), out, workers=1, resume=True, progress=False)
     assert (summary.reused, summary.ran) == (4, 0)
+    # two drivers on one directory: the second is refused while the first holds it
+    from asrn.sweep.runner import _lock
+
+    held = _lock(out)
+    try:
+        with pytest.raises(SweepDirError, match="another sweep is running"):
+            run_sweep(_spec(seeds=1), out, workers=1, resume=True, progress=False)
+    finally:
+        held.close()
 
 
 def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):

@@ -467,6 +467,38 @@ def run_sweep(
     out = Path(out)
     units = spec.units()
     _prepare_dir(out, spec, len(units), resume)
+    lock = _lock(out)
+    try:
+        return _run_locked(spec, out, units, workers, backend, address, progress, start)
+    finally:
+        lock.close()
+
+
+def _lock(out: Path):
+    """Hold an exclusive lock on ``out`` until the returned file is closed (or the process dies)."""
+    fh = open(out / ".lock", "a")  # held open for the whole sweep
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no protection against two drivers
+        return fh
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as err:
+        fh.close()
+        raise SweepDirError(f"another sweep is running in {os.fspath(out)!r}") from err
+    return fh
+
+
+def _run_locked(
+    spec: SweepSpec,
+    out: Path,
+    units: list[Unit],
+    workers: int,
+    backend: str,
+    address: str | None,
+    progress: bool,
+    start: float,
+) -> SweepSummary:
     units_dir = out / "units"
     units_dir.mkdir(exist_ok=True)
     _clean_temporaries(units_dir)
@@ -476,6 +508,8 @@ def run_sweep(
 
     failed = 0
     if todo:
+        # A table from an earlier pass would no longer describe the unit files.
+        (out / "results.csv").unlink(missing_ok=True)
         if backend == "local":
             runner = _local(spec.experiment, todo, min(workers, len(todo)))
         else:
