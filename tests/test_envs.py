@@ -47,7 +47,8 @@ def test_pickle_round_trip_keeps_the_stream(env_id):
     env.reset(seed=5)
     clone = pickle.loads(pickle.dumps(env))
     for action in [0, 1, 1, 0]:
-        assert env.step(action)[:4] == clone.step(action)[:4]
+        mine, theirs = env.step(action)[:4], clone.step(action)[:4]
+        assert [np.asarray(x).tolist() for x in mine] == [np.asarray(x).tolist() for x in theirs]
 
 
 def test_broken_arm_is_deterministic_and_right_arm_has_its_moments():
