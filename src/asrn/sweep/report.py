@@ -281,7 +281,7 @@ def build_report(
     failed = [r for r in rows if r["status"] != "ok"]
     title = f"Sweep {spec['name'] or spec['experiment']}"
     intro = [
-        f"Experiment `{spec['experiment']}`, {manifest['n_cells']} cells x {len(spec['seeds'])} seeds = "
+        f"Experiment `{spec['experiment']}`, {manifest['n_cells']} cell(s) x {len(spec['seeds'])} seeds = "
         f"{len(rows)} units: {n_ok} finished, {len(failed)} failed. asrn {manifest['asrn_version']}, "
         f"spec digest {manifest['spec_digest'][:12]}, seeding {spec['seeding']}.",
     ]
