@@ -278,6 +278,20 @@ def test_ray_backend_identical_to_local(ray_session, local_tables, tmp_path):
     assert ray_session.is_initialized()  # a session the caller owns is left running
 
 
+@pytest.mark.ray
+def test_ray_backend_joins_a_cluster_by_address(ray_session, local_tables, tmp_path):
+    # This test session's Ray instance is the cluster; a separate `asrn sweep` process joins it.
+    address = ray_session.get_runtime_context().gcs_address
+    spec = _write(tmp_path, BANDIT.format(seeds=4, pulls=500))
+    cmd = [sys.executable, "-m", "asrn.cli", "sweep", str(spec), "--out", str(tmp_path / "joined")]
+    res = subprocess.run(
+        [*cmd, "--backend", "ray", "--address", address, "--no-progress"], capture_output=True, text=True, timeout=300
+    )
+    assert res.returncode == 0, res.stderr
+    assert "Connected to Ray cluster" in res.stderr or "existing Ray cluster" in res.stderr
+    assert (tmp_path / "joined" / "results.csv").read_bytes() == local_tables[1]
+
+
 def test_table_values_are_exact(tmp_path):
     # floats are written with repr, so they read back bit for bit
     run_sweep(_spec(seeds=1), tmp_path / "s", workers=1, progress=False)
