@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import csv
 import json
 import zipfile
 
@@ -76,6 +77,7 @@ def _linear_model(asrn: ASRNConfig | None, noise_timing: str = "replay") -> ASRN
         DummyVecEnv([lambda: DeepBanditEnv(n_features=2)]),
         asrn=asrn,
         noise_timing=noise_timing,
+        record_td=True,
         gamma=GAMMA,
         batch_size=4,
         learning_starts=0,
@@ -143,6 +145,7 @@ def test_noised_targets_by_hand():
     assert model.logger.name_to_value["train/loss"] == pytest.approx(huber, rel=1e-5)
     # Something was noised: the noise is not a no-op.
     assert not np.allclose(r_used, REWARDS)
+    model._record_asrn()  # what dump_logs() records
     assert model.logger.name_to_value["asrn/mean_abs_noise"] == pytest.approx(np.abs(r_used - REWARDS).mean())
 
 
@@ -161,8 +164,11 @@ def test_asrn_off_gives_sb3_weights_exactly(n_envs):
     steps = 150
     plain = DQN("MlpPolicy", _env(n_envs), seed=7, **SMALL).learn(steps)
     off = ASRNDQN("MlpPolicy", _env(n_envs), seed=7, **SMALL).learn(steps)
+    # ASRNDQN's own update loop (taken whenever it records or noises) changes nothing either.
+    recording = ASRNDQN("MlpPolicy", _env(n_envs), seed=7, record_td=True, **SMALL).learn(steps)
     calibrating = ASRNDQN("MlpPolicy", _env(n_envs), seed=7, asrn=ASRNConfig(calibration=10**7), **SMALL).learn(steps)
     assert _same(_weights(plain), _weights(off))
+    assert _same(_weights(plain), _weights(recording)) and recording.last_td is not None
     assert _same(_weights(plain), _weights(calibrating))
     # And the comparison can fail: with ASRN calibrated early, the weights differ.
     on = ASRNDQN("MlpPolicy", _env(n_envs), seed=7, asrn=ASRNConfig(calibration=80), **SMALL).learn(steps)
@@ -260,20 +266,24 @@ def test_replay_timing_with_n_steps_and_vecnormalize():
     assert norm.asrn_scheme.calibrated
 
 
-def test_logger_and_callbacks():
-    seen: list[dict] = []
+def test_logger_and_callbacks(tmp_path):
+    calls = []
 
-    class Probe(BaseCallback):
+    class Count(BaseCallback):
         def _on_step(self) -> bool:
-            seen.append(dict(self.model.logger.name_to_value))
+            calls.append(self.model.asrn_scheme.calibrated)
             return True
 
     model = ASRNDQN("MlpPolicy", _env(), seed=0, asrn=ASRNConfig(calibration=80, n_bins=4), **SMALL)
-    model.learn(120, callback=Probe(), log_interval=10**6)
-    last = seen[-1]
-    assert last["asrn/calibrated"] == 1
-    assert "asrn/mean_abs_noise" in last and last["asrn/mean_abs_noise"] >= 0
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(200, callback=Count(), log_interval=1)  # episodes of 20 steps: a dump every 20
+    assert len(calls) == 200 and not calls[0] and calls[-1]
+    with open(tmp_path / "progress.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    columns = set(rows[0])
+    assert {"asrn/calibrated", "asrn/mean_abs_noise", "train/loss"} <= columns
     for b in range(4):
-        assert {f"asrn/edge_{b}", f"asrn/S_{b}", f"asrn/N_{b}"} <= set(last)
-    assert last["asrn/N_3"] == pytest.approx(float(model.asrn_scheme.N[3]))
-    assert any(d.get("asrn/calibrated") == 0 for d in seen)
+        assert {f"asrn/edge_{b}", f"asrn/S_{b}", f"asrn/N_{b}"} <= columns
+    assert rows[0]["asrn/calibrated"] == "0" and rows[-1]["asrn/calibrated"] == "1"
+    assert float(rows[-1]["asrn/N_0"]) == pytest.approx(float(model.asrn_scheme.N[0]))
+    assert float(rows[-1]["asrn/mean_abs_noise"]) >= 0

@@ -149,6 +149,7 @@ def _run(variant: str, seed: int, config: ConsultantConfig) -> dict[str, Any]:
         DummyVecEnv([make_env]),
         asrn=asrn,
         noise_timing=cfg.noise_timing,
+        record_td=True,
         policy_kwargs={"net_arch": [cfg.net_width] * cfg.net_depth},
         learning_rate=cfg.learning_rate,
         buffer_size=cfg.buffer_size,

@@ -63,7 +63,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from torch.nn import functional as F
 
 from asrn._validate import check_choice
-from asrn.scheme import ASRN, ASRNConfig
+from asrn.scheme import ASRN, ASRNConfig, noise_std
 
 NOISE_TIMINGS = ("replay", "store")
 _NOISE_STREAM = 0x5A52  # spawn key that separates the noise stream from other uses of the seed
@@ -101,23 +101,34 @@ class ASRNDQN(DQN):
             transitions, see the module docstring); ``None`` turns ASRN off.
         noise_timing: ``"replay"`` (default: fresh noise at every replay) or ``"store"`` (once per
             transition, when stored).
+        record_td: keep the last gradient step's batch for :attr:`last_td` (for experiments that
+            plot TD losses; off by default because it keeps the batch alive between steps).
 
     Attributes:
         asrn_scheme: the :class:`asrn.scheme.ASRN` instance (``None`` when off).
-        last_td: a :class:`TDBatch` for the last gradient step.
+        last_td: a :class:`TDBatch` for the last gradient step (with ``record_td=True``).
 
     >>> model = ASRNDQN("MlpPolicy", "CartPole-v1", asrn=ASRNConfig(calibration=5000), seed=0)  # doctest: +SKIP
     """
 
-    def __init__(self, *args: Any, asrn: ASRNConfig | None = None, noise_timing: str = "replay", **kwargs: Any):
+    def __init__(
+        self,
+        *args: Any,
+        asrn: ASRNConfig | None = None,
+        noise_timing: str = "replay",
+        record_td: bool = False,
+        **kwargs: Any,
+    ):
         if asrn is not None and not isinstance(asrn, ASRNConfig):
             raise ValueError(f"asrn must be an asrn.scheme.ASRNConfig or None, got {type(asrn).__name__}")
         self.asrn_config = asrn
         self.noise_timing = check_choice("noise_timing", noise_timing, NOISE_TIMINGS)
+        self.record_td = bool(record_td)
         self.asrn_scheme: ASRN | None = None
-        self.last_td: TDBatch | None = None
         self._asrn_state: dict[str, Any] | None = None
-        self._abs_noise: list[float] = []
+        self._last_td_tensors: tuple | None = None
+        self._last_used: np.ndarray | None = None
+        self._noise_sum, self._noise_count = 0.0, 0
         super().__init__(*args, **kwargs)
 
     # -- set-up ----------------------------------------------------------------------------------
@@ -171,9 +182,10 @@ class ASRNDQN(DQN):
         scheme = self.asrn_scheme
         if scheme is not None and self.noise_timing == "store" and self.num_timesteps > self.learning_starts:
             v = self._store_time_td(buffer_action, new_obs, reward, dones, infos)
-            used = np.asarray(scheme(v, reward.astype(np.float64)), dtype=np.float64)
+            was_calibrated = scheme.calibrated
+            used = np.asarray(scheme(v, reward), dtype=np.float64)
             if scheme.calibrated:
-                self._abs_noise.append(float(np.mean(np.abs(used - reward))))
+                self._count_noise(used - reward, was_calibrated)
             reward = used.astype(reward.dtype, copy=False)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
@@ -208,12 +220,16 @@ class ASRNDQN(DQN):
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """SB3's DQN update, with the TD target built from the ASRN reward when noising at replay.
 
-        With ASRN off (or still calibrating) every tensor operation is the one SB3 performs, in the
-        same order, so the weights are identical to :class:`stable_baselines3.DQN`'s.
+        With ASRN off this is SB3's own ``train``; while ASRN is still calibrating every tensor
+        operation that touches the weights is the one SB3 performs, in the same order, so the
+        weights are identical to :class:`stable_baselines3.DQN`'s.
         """
+        replay = self.asrn_scheme is not None and self.noise_timing == "replay"
+        if not replay and not self.record_td:
+            # Nothing to add to the update: SB3's own code, untouched.
+            return super().train(gradient_steps, batch_size)
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        replay = self.asrn_scheme is not None and self.noise_timing == "replay"
 
         losses = []
         for _ in range(gradient_steps):
@@ -226,21 +242,19 @@ class ASRNDQN(DQN):
                 target_q_values = replay_data.rewards + bootstrap
 
             current_q_values = th.gather(self.q_net(replay_data.observations), dim=1, index=replay_data.actions.long())
-
-            with th.no_grad():
-                v_t = (target_q_values - current_q_values).abs()
-            rewards = replay_data.rewards.detach().cpu().numpy().ravel()
-            v = v_t.cpu().numpy().ravel()
-            used = rewards
-            td_used = v
+            raw_target = target_q_values
             if replay:
+                with th.no_grad():
+                    # One device-to-host copy for both columns: this runs at every gradient step.
+                    pair = th.cat((target_q_values - current_q_values, replay_data.rewards), dim=1).cpu().numpy()
+                v, rewards = np.abs(pair[:, 0]), pair[:, 1]
                 used = self._replay_noise(v, rewards)
                 if used is not rewards:
                     r_used = th.as_tensor(used, dtype=replay_data.rewards.dtype, device=self.device).reshape(-1, 1)
                     target_q_values = r_used + bootstrap
-                    with th.no_grad():
-                        td_used = (target_q_values - current_q_values).abs().cpu().numpy().ravel()
-            self.last_td = TDBatch(replay_data.actions.cpu().numpy().ravel(), v, td_used, rewards, np.asarray(used))
+            if self.record_td:
+                # Kept as tensors; turned into numpy only if someone reads ``last_td``.
+                self._last_td_tensors = (replay_data, current_q_values.detach(), raw_target, target_q_values)
 
             loss = F.smooth_l1_loss(current_q_values, target_q_values)
             losses.append(loss.item())
@@ -252,28 +266,73 @@ class ASRNDQN(DQN):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))
-        self._log_asrn()
+
+    @property
+    def last_td(self) -> TDBatch | None:
+        """A :class:`TDBatch` of the last gradient step (``None`` before the first)."""
+        if self._last_td_tensors is None:
+            return None
+        data, q, raw_target, target = self._last_td_tensors
+        with th.no_grad():
+            v = (raw_target - q).abs().cpu().numpy().ravel().astype(np.float64)
+            td_used = (target - q).abs().cpu().numpy().ravel().astype(np.float64)
+            rewards = data.rewards.cpu().numpy().ravel().astype(np.float64)
+        return TDBatch(
+            actions=data.actions.cpu().numpy().ravel(),
+            v=v,
+            td_used=td_used,
+            rewards=rewards,
+            rewards_used=self._last_used if self._last_used is not None else rewards,
+        )
 
     def _replay_noise(self, v: np.ndarray, rewards: np.ndarray) -> np.ndarray:
         """Feed one batch to the scheme; return the rewards to learn from (``rewards`` itself if unchanged)."""
         scheme = self.asrn_scheme
         assert scheme is not None
         was_calibrated = scheme.calibrated
-        used = scheme(v.astype(np.float64), rewards.astype(np.float64))
+        if was_calibrated and scheme.config.refit == "frozen":
+            # The frozen apply phase is eq. 4 alone, r + N_b z with z from the scheme's generator:
+            # done here with the scheme's own noise_std, skipping ASRN.__call__'s per-call
+            # validation and bookkeeping (the hot path of every update; same draws, same counts).
+            if not np.isfinite(v).all():
+                raise ValueError("TD errors must be finite (the Q-network diverged)")
+            noise = noise_std(v, scheme.fitted) * scheme.rng.standard_normal(v.shape)
+            scheme.seen += v.size
+            self._noise_sum += float(np.abs(noise).sum())
+            self._noise_count += v.size
+            self._last_used = rewards + noise
+            return self._last_used
+        used = scheme(v, rewards)
         if not was_calibrated and not scheme.calibrated:
+            self._last_used = None
             return rewards
-        self._abs_noise.append(float(np.mean(np.abs(used - rewards))))
+        self._last_used = used
+        self._count_noise(used - rewards, was_calibrated)
         return used
 
-    def _log_asrn(self) -> None:
+    def _count_noise(self, noise: np.ndarray, was_calibrated: bool) -> None:
+        """Accumulate ``|noise|`` over the rewards that were noised (not those of a closing calibration)."""
+        scheme = self.asrn_scheme
+        assert scheme is not None
+        cfg = scheme.config
+        applied = noise.size if was_calibrated else min(noise.size, scheme.seen - cfg.wait - cfg.calibration)
+        self._noise_sum += float(np.abs(noise).sum())
+        self._noise_count += applied
+
+    def dump_logs(self) -> None:
+        """SB3's log dump, with the scheme's state: recorded here, once per dump, not per update."""
+        self._record_asrn()
+        super().dump_logs()
+
+    def _record_asrn(self) -> None:
         scheme = self.asrn_scheme
         if scheme is None:
             return
         self.logger.record("asrn/calibrated", int(scheme.calibrated))
         self.logger.record("asrn/seen", scheme.seen)
-        if self._abs_noise:
-            self.logger.record("asrn/mean_abs_noise", float(np.mean(self._abs_noise)))
-            self._abs_noise = []
+        if self._noise_count:
+            self.logger.record("asrn/mean_abs_noise", self._noise_sum / self._noise_count)
+            self._noise_sum, self._noise_count = 0.0, 0
         if scheme.calibrated:
             for name, values in (("edge", scheme.edges), ("S", scheme.S), ("N", scheme.N)):
                 for b, value in enumerate(np.ravel(values)):
@@ -283,7 +342,7 @@ class ASRNDQN(DQN):
 
     def _excluded_save_params(self) -> list[str]:
         # The scheme travels as plain JSON (``_asrn_state``), never pickled.
-        return [*super()._excluded_save_params(), "asrn_scheme", "asrn_config", "last_td", "_abs_noise"]
+        return [*super()._excluded_save_params(), "asrn_scheme", "asrn_config", "_last_td_tensors", "_last_used"]
 
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
         self._asrn_state = None if self.asrn_scheme is None else self.asrn_scheme.state_dict()
