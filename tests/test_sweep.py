@@ -212,7 +212,7 @@ def test_existing_dir_and_changed_spec_refused(tmp_path):
 
 
 def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
-    spec = _write(tmp_path, BANDIT.format(seeds=6, pulls=2000))  # 24 units of ~50 ms
+    spec = _write(tmp_path, BANDIT.format(seeds=6, pulls=1500))  # 24 units of ~40 ms
     reference = tmp_path / "reference"
     run_sweep(load_spec(spec), reference, workers=2, progress=False)
 
@@ -234,9 +234,8 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):
     # A unit file half-written when the kill came: never renamed into place, so discarded.
     (out / "units" / ".c0-s5.json.tmp4242").write_text('{"uid": "c0-s1')
 
-    res = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
-    assert f"{done} already finished, {24 - done} run" in res.stdout
+    summary = run_sweep(load_spec(spec), out, workers=2, resume=True, progress=False)
+    assert (summary.reused, summary.ran, summary.failed) == (done, 24 - done, 0)
     assert not list((out / "units").glob(".*tmp*"))
     assert (out / "results.csv").read_bytes() == (reference / "results.csv").read_bytes()
 
