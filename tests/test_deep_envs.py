@@ -162,3 +162,13 @@ def test_consultant_tiny(tmp_path):
     one = run_seed("asrn", 1, **{k: v for k, v in vars(TINY).items()})
     assert one == run_seed("asrn", 1, **vars(TINY))
     assert one["asrn_calibrated"] and isinstance(one["success"], bool)
+
+
+@pytest.mark.deep
+def test_reproduce_consultant_refuses_to_overwrite(tmp_path, capsys):
+    from asrn.cli import main
+
+    (tmp_path / "consultant").mkdir()
+    (tmp_path / "consultant" / "summary.json").write_text("{}")
+    assert main(["reproduce", "consultant", "--out", str(tmp_path)]) == 2
+    assert "--force" in capsys.readouterr().err

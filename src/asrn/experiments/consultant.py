@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -388,6 +389,26 @@ def main(args) -> int:
     config = ConsultantConfig(**{**asdict(base), **overrides})
     seeds = check_int("seeds", args.seeds, minimum=1)
     summary = run_consultant(args.out, seeds, config=config, workers=args.workers, progress=not args.no_progress)
+    _print_summary(summary, Path(args.out))
+    return 0
+
+
+def reproduce_consultant(out: Path, force: bool = False, progress: bool = True) -> int:
+    """``asrn reproduce consultant --out DIR``: the full experiment (20 seeds) into ``DIR/consultant``."""
+    from asrn.cli import UsageError
+
+    target = Path(out) / "consultant"
+    if target.exists() and any(target.iterdir()):
+        if not force:
+            raise UsageError(f"{os.fspath(target)!r} already holds results; use --force to replace them")
+        shutil.rmtree(target)
+    summary = run_consultant(target, 20, progress=progress)
+    _print_summary(summary, target)
+    return 0
+
+
+def _print_summary(summary: dict[str, Any], out: Path) -> None:
+    seeds = max(e["n_seeds"] for e in summary["variants"].values())
     print(f"manipulative consultant, DQN, {seeds} seeds per variant ({summary['seconds']:.0f} s)")
     for variant, entry in summary["variants"].items():
         est = entry["success_fraction"]
@@ -396,8 +417,7 @@ def main(args) -> int:
             f"{est['value']:.2f}, 95% Wilson [{est['low']:.2f}, {est['high']:.2f}]; final |TD| boring "
             f"{entry['td_boring_final_mean']:.3f}, interesting {entry['td_interesting_final_mean']:.3f}"
         )
-    print(f"wrote {os.fspath(Path(args.out) / 'summary.json')} and consultant.png")
-    return 0
+    print(f"wrote {os.fspath(out / 'summary.json')} and consultant.png")
 
 
 __all__ = ["ConsultantConfig", "ConsultantParams", "VARIANTS", "run_consultant", "run_seed", "write_report"]

@@ -92,6 +92,10 @@ def _prepare_out(out: Path, figures: list[str], force: bool) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
+    if args.figures == ["consultant"]:  # the DQN experiment (asrn[deep]) lives in its own module
+        from asrn.experiments.consultant import reproduce_consultant
+
+        return reproduce_consultant(Path(args.out), force=args.force, progress=not args.no_progress)
     figures = _figures(args.figures)
     from asrn.experiments import bandit_figures as bf
 
