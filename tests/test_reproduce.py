@@ -176,3 +176,27 @@ def test_csv_round_trip(tmp_path):
     back = bf.read_csv(path)
     np.testing.assert_array_equal(back["a"], [1, 2])
     assert back["b"][0] == 0.5 and np.isnan(back["b"][1])
+
+
+def test_read_heatmap_recovers_a_drawn_grid(tmp_path):
+    # Draw a known 50 x 50 grid with the fig-5 plot, then read it back from the PNG.
+    rng = np.random.default_rng(0)
+    counts = rng.integers(0, 51, size=(50, 50))
+    d = tmp_path / "fig5"
+    d.mkdir()
+    sl, sr = np.arange(50) * 0.2, np.arange(50) * 0.4
+    bf.write_csv(
+        d / "fig5.csv",
+        {
+            "sigma_left": np.repeat(sl, 50),
+            "sigma_right": np.tile(sr, 50),
+            "agents": np.full(2500, 50),
+            "n_right": counts.ravel(),
+        },
+    )
+    (d / "summary.json").write_text(
+        json.dumps({"grid": {"sigma_left": sl.tolist(), "sigma_right": sr.tolist()}, "agents": 50, "asrn": None})
+    )
+    bf.plot_fig5(d)
+    read = bf.read_heatmap(d / "fig5.png", 50, 50, vmax=50)
+    assert np.abs(read - counts).max() <= 0.5

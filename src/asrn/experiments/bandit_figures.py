@@ -709,6 +709,55 @@ def plot_fig5(fig_dir: Path, name: str = "fig5") -> list[Path]:
     return _save(fig, fig_dir, name)
 
 
+def read_heatmap(png: Path, n_rows: int, n_cols: int, vmax: float) -> np.ndarray:
+    """Cell values of a viridis heat map image drawn like fig 5 (ours or the published one).
+
+    The heat map is the widest block of columns whose pixels are viridis colours (the colour bar is
+    the narrower one); each cell's value is read at its centre by the nearest of viridis's 256
+    colours, scaled to ``[0, vmax]`` (a reading error of ``vmax / 510``). Rows come back in
+    ascending sigma_left order (the image draws the first row at the bottom).
+    """
+    import matplotlib.image as mimg
+    from matplotlib import colormaps
+
+    img = np.asarray(mimg.imread(png), dtype=np.float64)[..., :3]
+    if img.max() > 1.0:
+        img = img / 255.0
+    palette = colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3]
+    flat = img.reshape(-1, 3)
+    nearest = np.empty(flat.shape[0], dtype=np.int64)
+    dist = np.empty(flat.shape[0])
+    for start in range(0, flat.shape[0], 65536):
+        d = ((flat[start : start + 65536, None, :] - palette[None]) ** 2).sum(axis=-1)
+        nearest[start : start + 65536] = d.argmin(axis=1)
+        dist[start : start + 65536] = d.min(axis=1)
+    nearest = nearest.reshape(img.shape[:2])
+    is_map = (dist < 0.002).reshape(img.shape[:2])
+    cols = is_map.sum(axis=0) > 0.5 * is_map.sum(axis=0).max()
+    runs, j = [], 0
+    while j < cols.size:
+        if cols[j]:
+            k = j
+            while k < cols.size and cols[k]:
+                k += 1
+            runs.append((j, k))
+            j = k
+        else:
+            j += 1
+    if not runs:
+        raise ValueError(f"{png}: no viridis heat map found")
+    x0, x1 = max(runs, key=lambda r: r[1] - r[0])
+    rows = np.flatnonzero(is_map[:, x0:x1].sum(axis=1) > 0.5 * (x1 - x0))
+    y0, y1 = int(rows[0]), int(rows[-1]) + 1
+    out = np.empty((n_rows, n_cols))
+    for i in range(n_rows):
+        y = int(y0 + (i + 0.5) * (y1 - y0) / n_rows)
+        for j in range(n_cols):
+            x = int(x0 + (j + 0.5) * (x1 - x0) / n_cols)
+            out[n_rows - 1 - i, j] = np.median(nearest[y - 1 : y + 2, x - 1 : x + 2]) / 255.0 * vmax
+    return out
+
+
 PLOTS: dict[str, Callable[[Path], list[Path]]] = {
     "fig1": plot_fig1,
     "fig2": plot_fig2,

@@ -44,6 +44,12 @@ def register(subparsers) -> None:
     p.add_argument("--seed", default="0", metavar="S", help="root seed (default 0)")
     p.add_argument("--pulls", default=None, metavar="T", help="pulls per agent in every figure (quick checks)")
     p.add_argument("--grid", default=None, metavar="G", help="a G x G fig-5 grid over the same ranges (quick checks)")
+    p.add_argument(
+        "--published",
+        default=None,
+        metavar="REFDIR",
+        help="folder holding the published Fig5.png: the report then compares fig 5's border with it",
+    )
     p.add_argument("--force", action="store_true", help="replace figure folders already in DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
@@ -107,6 +113,11 @@ def _main(args: argparse.Namespace) -> int:
     grid = _int_option("grid", args.grid, 2)
     preset = bf.PRESETS[args.preset].scaled(agents=agents, pulls=pulls, grid=grid)
     out = Path(args.out)
+    published = None
+    if args.published is not None:
+        published = Path(args.published).resolve() / "Fig5.png"
+        if not published.is_file():
+            raise UsageError(f"--published {args.published!r} holds no Fig5.png")
     _prepare_out(out, figures, args.force)
     timings = run_figures(preset, figures, out, seed, progress=not args.no_progress)
     import numba
@@ -121,6 +132,7 @@ def _main(args: argparse.Namespace) -> int:
             "preset": preset.to_dict(),
             "seed": seed,
             "threads": numba.get_num_threads(),
+            "published_fig5": None if published is None else os.fspath(published),
             "wall_time_s": timings,
         },
     )
@@ -132,7 +144,7 @@ def _main(args: argparse.Namespace) -> int:
 
 def _command(args: argparse.Namespace) -> str:
     parts = ["asrn reproduce", *args.figures, "--out", os.fspath(args.out), "--preset", args.preset]
-    for name in ("agents", "seed", "pulls", "grid"):
+    for name in ("agents", "seed", "pulls", "grid", "published"):
         if getattr(args, name) is not None:
             parts += [f"--{name}", str(getattr(args, name))]
     return " ".join(parts + (["--force"] if args.force else []))
@@ -371,6 +383,48 @@ def _border_rows(plain: dict[str, Any] | None, noised: dict[str, Any] | None) ->
     return rows
 
 
+def _published_fig5_rows(fig_dir: Path, summary: dict[str, Any], png: Path) -> list[dict[str, str]]:
+    """Fig 5's border beside the published image's, read by colour (50 agents per cell there).
+
+    The interval is that of the difference published - measured under a parametric bootstrap
+    (each cell's count redrawn from a binomial at its observed fraction, for both grids).
+    """
+    import numpy as np
+
+    from asrn.experiments import bandit_figures as bf
+
+    sl = np.asarray(summary["grid"]["sigma_left"])
+    sr = np.asarray(summary["grid"]["sigma_right"])
+    if (sl.size, sr.size) != (50, 50) or not np.allclose(sr[1] - sr[0], 0.4) or not np.allclose(sl[1] - sl[0], 0.2):
+        return []
+    pub = np.clip(np.round(bf.read_heatmap(png, 50, 50, vmax=50)), 0, 50) / 50
+    ours = bf.read_csv(fig_dir / "fig5.csv")["n_right"].reshape(50, 50) / summary["agents"]
+    rng = np.random.default_rng(0)
+    rows = []
+    for i in _border_picks(summary):
+        b_pub, b_ours = bf.fig5_border(sr, pub[i]), bf.fig5_border(sr, ours[i])
+        diffs = []
+        for _ in range(1000):
+            p = rng.binomial(50, pub[i]) / 50
+            o = rng.binomial(summary["agents"], ours[i]) / summary["agents"]
+            diffs.append(bf.fig5_border(sr, p) - bf.fig5_border(sr, o))
+        diffs = np.asarray(diffs)
+        diffs = diffs[np.isfinite(diffs)]
+        if not (math.isfinite(b_pub) and math.isfinite(b_ours)) or diffs.size < 500:
+            continue
+        lo, hi = np.quantile(diffs, [0.025, 0.975])
+        rows.append(
+            {
+                "quantity": f"border sigma_right at sigma_left = {sl[i]:g} (published read from {png.name})",
+                "published": f"{b_pub:.2f}",
+                "measured [95% CI]": f"{b_ours:.2f} (published - measured {b_pub - b_ours:+.2f}, "
+                f"95% interval [{lo:+.2f}, {hi:+.2f}])",
+                "consistent": "yes" if lo <= 0.0 <= hi else "no",
+            }
+        )
+    return rows
+
+
 def _params(summary: dict[str, Any]) -> str:
     parts = [f"preset {summary['preset']}", f"{summary['agents']} agent(s) x {summary['pulls']} pulls"]
     if "arms" in summary:
@@ -458,5 +512,8 @@ def write_reproduce_report(out: Path) -> tuple[Path, Path]:
                         "consistent": "yes" if moving else "no",
                     }
                 )
+            png = meta.get("published_fig5")
+            if f == "fig5" and png and Path(png).is_file():
+                table += _published_fig5_rows(out / f, s, Path(png))
         sections.append(Section(f, text=text, figures=[p for p in figs if p.is_file()], table=table))
     return write_report(out, "Bandit figures of the paper, reproduced", sections)

@@ -1,0 +1,109 @@
+"""Speed of the compiled bandit simulator against the plain per-step Python learner.
+
+Prints agent-steps per second with ASRN off and on (fig 2's bandit and learner), the wall time
+of fig 5's full grid (50 x 50 cells x 50 agents x 10000 pulls = 1.25e9 agent-steps, as
+``asrn reproduce fig5`` runs it, without the plotting), and the ratio against
+:class:`asrn.learners.tabular.TabularQAgent` measured in the same run on a small run. The load
+average is printed too: on a shared machine, other work slows every number here.
+
+    python benchmarks/bench_bandit.py            # full
+    python benchmarks/bench_bandit.py --quick    # a smaller grid and runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numba
+
+from asrn.envs.bandit import BanditArms
+from asrn.experiments import bandit_figures as bf
+from asrn.learners.fast import simulate
+from asrn.learners.tabular import TabularConfig, TabularQAgent
+from asrn.scheme import ASRNConfig
+
+ARMS = BanditArms(0.0, 0.0, 1.0, 10.0)
+LEARNER = TabularConfig(alpha=0.1, gamma=0.9, epsilon=1.0, epsilon_decay=0.999)
+
+
+def fast_rate(agents: int, pulls: int, asrn: ASRNConfig | None, repeats: int = 3) -> tuple[float, float]:
+    """Best of ``repeats`` runs (summary mode, as fig 2 and 3 run): agent-steps per wall second,
+    and per CPU second of this process times the thread count (the rate on an idle machine)."""
+    simulate(LEARNER, ARMS, 8, 200, asrn=asrn, record="summary")  # compile, or load the cache
+    best, best_cpu = float("inf"), float("inf")
+    for r in range(repeats):
+        start, cpu = time.perf_counter(), time.process_time()
+        simulate(LEARNER, ARMS, agents, pulls, seed=r, asrn=asrn, record="summary")
+        best = min(best, time.perf_counter() - start)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    steps = agents * pulls
+    return steps / best, steps / best_cpu * numba.get_num_threads()
+
+
+def python_rate(agents: int, pulls: int, asrn: ASRNConfig | None) -> float:
+    """Agent-steps per second of the per-step Python learner, one pull per call."""
+    start = time.perf_counter()
+    for a in range(agents):
+        agent = TabularQAgent(LEARNER, ARMS, seed=a, asrn=asrn)
+        for _ in range(pulls):
+            agent.pull()
+    return agents * pulls / (time.perf_counter() - start)
+
+
+def fig5_wall(grid: bf.GridFigure, with_asrn: bool) -> tuple[float, float]:
+    """Wall seconds and CPU seconds / threads of one fig-5 grid."""
+    preset = bf.BanditPreset(bf.REFERENCE.name, bf.REFERENCE.fig1, bf.REFERENCE.fig2, bf.REFERENCE.fig4, grid)
+    with tempfile.TemporaryDirectory() as tmp:
+        start, cpu = time.perf_counter(), time.process_time()
+        bf.run_fig5(preset, Path(tmp), seed=0, with_asrn=with_asrn)
+        return time.perf_counter() - start, (time.process_time() - cpu) / numba.get_num_threads()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smaller runs (about 10 s)")
+    args = parser.parse_args()
+    agents, pulls = (400, 10000) if args.quick else (2000, 10000)
+    grid = bf.GridFigure(n_left=10, n_right=10, left_step=1.0, right_step=2.0) if args.quick else bf.GridFigure()
+
+    print(f"numba {numba.__version__}, {numba.get_num_threads()} thread(s), {os.cpu_count()} CPU(s)")
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"fig 2 bandit, {agents} agents x {pulls} pulls, summary records:")
+    off, off_cpu = fast_rate(agents, pulls, None)
+    on, on_cpu = fast_rate(agents, pulls, ASRNConfig(calibration=pulls // 10))
+    threads = numba.get_num_threads()
+    print(
+        f"  compiled, ASRN off: {off / 1e6:8.1f} M agent-steps/s wall (target >= 100); "
+        f"{off_cpu / 1e6:.1f} M per CPU-second x {threads} threads"
+    )
+    print(
+        f"  compiled, ASRN on:  {on / 1e6:8.1f} M agent-steps/s wall (target >= 60); "
+        f"{on_cpu / 1e6:.1f} M per CPU-second x {threads} threads"
+    )
+
+    py_agents, py_pulls = 4, 2500
+    py_off = python_rate(py_agents, py_pulls, None)
+    py_on = python_rate(py_agents, py_pulls, ASRNConfig(calibration=py_pulls // 10))
+    print(f"per-step Python TabularQAgent, {py_agents} agents x {py_pulls} pulls:")
+    print(f"  ASRN off: {py_off / 1e3:8.1f} k agent-steps/s   -> compiled is {off / py_off:,.0f}x faster")
+    print(f"  ASRN on:  {py_on / 1e3:8.1f} k agent-steps/s   -> compiled is {on / py_on:,.0f}x faster")
+
+    steps = grid.agent_steps
+    label = f"{grid.n_left} x {grid.n_right} cells x {grid.agents} agents x {grid.pulls} pulls = {steps:.3g}"
+    print(f"fig 5 grid ({label} agent-steps):")
+    for name, flag in (("ASRN off (fig5)", False), ("ASRN on (fig5-asrn)", True)):
+        wall, cpu = fig5_wall(grid, with_asrn=flag)
+        print(
+            f"  {name}: {wall:6.1f} s wall ({steps / wall / 1e6:.0f} M agent-steps/s); "
+            f"CPU time / threads {cpu:.1f} s (the wall time on an idle machine)"
+        )
+    print("  target for fig5: < 20 s wall for the full 1.25e9 grid")
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()
