@@ -724,13 +724,11 @@ def read_heatmap(png: Path, n_rows: int, n_cols: int, vmax: float) -> np.ndarray
     if img.max() > 1.0:
         img = img / 255.0
     palette = colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3]
-    flat = img.reshape(-1, 3)
-    nearest = np.empty(flat.shape[0], dtype=np.int64)
-    dist = np.empty(flat.shape[0])
-    for start in range(0, flat.shape[0], 65536):
-        d = ((flat[start : start + 65536, None, :] - palette[None]) ** 2).sum(axis=-1)
-        nearest[start : start + 65536] = d.argmin(axis=1)
-        dist[start : start + 65536] = d.min(axis=1)
+    # A plot has few distinct colours: match each distinct colour once.
+    colours, inverse = np.unique(np.round(img.reshape(-1, 3) * 255).astype(np.int64), axis=0, return_inverse=True)
+    d = ((colours[:, None, :] / 255.0 - palette[None]) ** 2).sum(axis=-1)
+    nearest = d.argmin(axis=1)[inverse.ravel()]
+    dist = d.min(axis=1)[inverse.ravel()]
     nearest = nearest.reshape(img.shape[:2])
     is_map = (dist < 0.002).reshape(img.shape[:2])
     cols = is_map.sum(axis=0) > 0.5 * is_map.sum(axis=0).max()

@@ -54,6 +54,8 @@ _SUMMARY_BLOCK = 64
 """Agents per block of partial sums in summary mode; at most ``_MAX_BLOCKS`` blocks."""
 _MAX_BLOCKS = 256
 _FINAL_BLOCKS = 1024
+_CHUNK = 4
+"""Blocks a thread takes at a time from the parallel loop."""
 """Work units of the parallel loop when nothing is summed across agents (load balance only)."""
 
 # --------------------------------------------------------------------------------------------
@@ -701,43 +703,47 @@ def simulate(
     on = asrn is not None
     cfg = asrn if asrn is not None else ASRNConfig(calibration=1, n_bins=1)
     root0, root1 = root_key(seed)
-    _simulate_kernel(
-        mu,
-        sigma,
-        n_agents,
-        agent_offset,
-        n_pulls,
-        config.alpha,
-        config.gamma,
-        config.epsilon,
-        config.epsilon_decay,
-        config.bootstrap == "max",
-        _INITS[config.init],
-        config.init_scale,
-        on,
-        cfg.calibration,
-        cfg.n_bins,
-        cfg.wait,
-        cfg.binning == "uniform",
-        root0,
-        root1,
-        block,
-        mode,
-        _ZIG_X,
-        _ZIG_RATIO,
-        _ZIG_F,
-        _ZIG_R,
-        q_final,
-        n_right,
-        loss_right,
-        loss_left,
-        tr_reward,
-        tr_right,
-        tr_loss,
-        tr_q,
-        win,
-        win_stats,
-    )
+    # Blocks are handed to threads a few at a time, not in one static share each: on a busy
+    # machine a thread that is descheduled then holds up only a few blocks. The partition into
+    # blocks, and so every number, stays the same.
+    with numba.parallel_chunksize(_CHUNK):
+        _simulate_kernel(
+            mu,
+            sigma,
+            n_agents,
+            agent_offset,
+            n_pulls,
+            config.alpha,
+            config.gamma,
+            config.epsilon,
+            config.epsilon_decay,
+            config.bootstrap == "max",
+            _INITS[config.init],
+            config.init_scale,
+            on,
+            cfg.calibration,
+            cfg.n_bins,
+            cfg.wait,
+            cfg.binning == "uniform",
+            root0,
+            root1,
+            block,
+            mode,
+            _ZIG_X,
+            _ZIG_RATIO,
+            _ZIG_F,
+            _ZIG_R,
+            q_final,
+            n_right,
+            loss_right,
+            loss_left,
+            tr_reward,
+            tr_right,
+            tr_loss,
+            tr_q,
+            win,
+            win_stats,
+        )
     if mode == 0:
         return FastRun(q_final, None, None, None)
     # Block partial sums combined in block order: the same numbers for any thread count.
