@@ -226,12 +226,25 @@ def _get(*keys: str) -> Callable[[dict[str, Any]], dict[str, Any] | None]:
     return read
 
 
+def _wilson_range(k: int, n: int) -> tuple[float, float]:
+    """A published count out of a small sample means a range of fractions: its Wilson interval."""
+    from asrn.stats import wilson_interval
+
+    e = wilson_interval(k, n)
+    return (e.low, e.high)
+
+
+def _wilson_text(k: int, n: int) -> str:
+    lo, hi = _wilson_range(k, n)
+    return f"[{lo:.3f}, {hi:.3f}]"
+
+
 OUTCOMES: dict[str, list[Outcome]] = {
     "fig1": [
         Outcome(
             "fraction of agents at reward 0 at the end, without ASRN",
-            "1 (every agent ends at reward 0)",
-            (1.0, 1.0),
+            "10 of 10 agents (Wilson 95%: " + _wilson_text(10, 10) + ")",
+            _wilson_range(10, 10),
             _get("fraction_at_zero_reward_end", "without_asrn"),
         ),
         Outcome(
@@ -244,8 +257,8 @@ OUTCOMES: dict[str, list[Outcome]] = {
     "fig2": [
         Outcome(
             "final fraction choosing right, without ASRN",
-            "0.00",
-            (0.0, 0.005),
+            "0 of 100 agents (Wilson 95%: " + _wilson_text(0, 100) + ")",
+            _wilson_range(0, 100),
             _get("final_fraction_right_ci", "without_asrn"),
         ),
         Outcome(
@@ -447,7 +460,9 @@ def _params(summary: dict[str, Any]) -> str:
 
 
 _TEXT = {
-    "fig1": "Raw reward of each agent (the first ten drawn), smoothed. Published: every agent ends at reward 0 "
+    "fig1": "Raw reward of each agent (the first ten drawn), smoothed. A published outcome that is a count "
+    "out of a small sample (10 agents here, 100 in fig 2) is compared through its own Wilson interval: "
+    "consistent means the two 95% intervals overlap. Published: every agent ends at reward 0 "
     "without ASRN; with it most stay near 1. An agent is counted at reward 0 when every reward in its last "
     "smoothing window is 0 (it pulls the deterministic left arm). The published panels label the axes the other "
     "way round (x 'reward', y 'episode'); here x is the pull.",
