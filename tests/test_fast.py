@@ -119,12 +119,15 @@ def test_tie_goes_left_and_epsilon_decays_before_the_pull():
 # -- agreement in distribution -------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("with_asrn", [False, True])
-def test_matches_run_tabular_in_distribution(with_asrn):
+@pytest.mark.parametrize(
+    "asrn",
+    [None, ASRNConfig(calibration=150), ASRNConfig(calibration=120, n_bins=6, binning="uniform", wait=30)],
+    ids=["plain", "asrn", "asrn-uniform-wait"],
+)
+def test_matches_run_tabular_in_distribution(asrn):
     n_agents, n_pulls = 3000, 1500
     config = TabularConfig(alpha=0.1, gamma=0.9, epsilon=1.0, epsilon_decay=0.995)
     arms = BanditArms(0.0, 0.5, 1.0, 8.0)
-    asrn = ASRNConfig(calibration=150) if with_asrn else None
     ref = run_tabular(config, arms, n_agents, n_pulls, seed=11, asrn=asrn, record=("prefers_right", "loss"))
     fast = simulate(config, arms, n_agents, n_pulls, seed=12, asrn=asrn, record="summary")
     k_ref, k_fast = int(ref.final_prefers_right.sum()), int(fast.final_prefers_right.sum())
@@ -195,6 +198,12 @@ def test_record_modes_agree_and_seed_matters():
     assert np.all(np.isnan(left) == (trace.prefers_right.all(axis=1)))
     other = simulate(config, FIG2_ARMS, 70, 500, seed=3, asrn=asrn, record="final")
     assert not np.array_equal(other.q_final, final.q_final)
+
+
+def test_summary_memory_is_bounded_by_what_is_recorded():
+    run = simulate(TabularConfig(), FIG2_ARMS, 5000, 300, asrn=ASRNConfig(calibration=30), record="summary")
+    assert run.reward is None and run.loss is None and run.q is None and run.prefers_right is None
+    assert run.n_right.shape == run.loss_sum_right.shape == (300,) and run.q_final.shape == (5000, 2)
 
 
 def test_grid_in_chunks_equals_grid_in_one_piece():
