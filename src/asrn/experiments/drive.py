@@ -17,7 +17,10 @@ drives the paper reports (13-18 s), so a crash, not the limit, ends almost every
 
 The paper's metric: for each episode index, the longest drive (seconds) among the last 20 episodes,
 box-filtered over 30 episodes ('valid' mode); per variant the mean and the range over seeds, and
-``summary.json`` with each variant's final value (mean over seeds, 95% bootstrap interval).
+``summary.json`` with each variant's final value (mean over seeds, 95% bootstrap interval). The
+longest of 20 drives reaches the time limit as soon as one of them does, so ``summary.json`` and
+the figure's second panel add statistics that do not saturate: over each run's last 100 episodes
+the mean drive length, the fraction ended by a crash and the fraction that reached the limit.
 
 Layout of ``--out DIR``::
 
@@ -176,8 +179,11 @@ def run_seed(
     if done_file.exists():
         return read_json(done_file, what="run summary")
     run_dir.mkdir(parents=True, exist_ok=True)
-    trainer = _Trainer(variant, seed, config, run_dir)
-    finished = trainer.train(progress=progress, stop_after=stop_after)
+    with _RunLock(run_dir / "lock"):
+        if done_file.exists():  # finished by another process while this one waited to start
+            return read_json(done_file, what="run summary")
+        trainer = _Trainer(variant, seed, config, run_dir)
+        finished = trainer.train(progress=progress, stop_after=stop_after)
     seconds = trainer.wall_seconds()
     episodes = trainer.episodes
     _write_run_csv(run_dir / "episodes.csv", episodes)
@@ -196,6 +202,54 @@ def run_seed(
         write_json_atomic(done_file, result)
         shutil.rmtree(run_dir / "checkpoint", ignore_errors=True)
     return result
+
+
+class RunLocked(RuntimeError):
+    """Another live process is training this run."""
+
+
+class _RunLock:
+    """An exclusive lock on one run directory: two processes must never train the same run.
+
+    The lock file holds the owner's pid; a lock left by a process that no longer exists is taken over.
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self) -> _RunLock:
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                owner = self._owner()
+                if owner is not None and _alive(owner):
+                    raise RunLocked(f"{os.fspath(self.path.parent)!r} is being trained by process {owner}") from None
+                self.path.unlink(missing_ok=True)  # stale: its owner is gone
+                continue
+            with os.fdopen(fd, "w") as fh:
+                fh.write(str(os.getpid()))
+            return self
+        raise RunLocked(f"could not lock {os.fspath(self.path)!r}")
+
+    def _owner(self) -> int | None:
+        try:
+            return int(self.path.read_text().strip())
+        except (OSError, ValueError):
+            return None
+
+    def __exit__(self, *exc: object) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 class _Trainer:
@@ -405,8 +459,27 @@ def read_episodes(out_dir: str | os.PathLike[str]) -> dict[tuple[str, int], list
     return runs
 
 
+TAIL = 100
+"""Episodes at the end of a run over which the secondary statistics are taken."""
+
+
+def mean_curve(seconds: Any) -> np.ndarray:
+    """Episode length (seconds) box-filtered over 30 episodes: a companion of :func:`metric_curve`
+    that, unlike the longest drive, does not sit at the time limit once a single episode reaches it."""
+    x = np.asarray(seconds, dtype=np.float64)
+    if x.size < BOX:
+        return np.empty(0)
+    return np.convolve(x, np.ones(BOX) / BOX, mode="valid")
+
+
 def write_report(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """Gather the runs in ``out_dir`` into ``episodes.csv``, ``summary.json`` and ``drive.png``."""
+    """Gather the runs in ``out_dir`` into ``episodes.csv``, ``summary.json`` and ``drive.png``.
+
+    Besides the paper's metric, each run's last ``TAIL`` episodes give its mean drive length, the
+    fraction ended by a crash and the fraction that reached the time limit (where the longest
+    drive saturates). Only finished runs enter the estimates and the figure: a run cut short has
+    fewer episodes of a less trained agent, so its last values are not comparable.
+    """
     from asrn.stats import bootstrap_ci
 
     out_dir = Path(out_dir)
@@ -418,59 +491,79 @@ def write_report(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "metric": f"longest drive (s) in the last {LAST_EPISODES} episodes, box filter {BOX}, final value",
         "env": ENV_ID,
+        "estimate": "mean over the finished runs, 95% percentile bootstrap over seeds",
+        "tail_episodes": TAIL,
         "variants": {},
     }
-    curves: dict[str, list[np.ndarray]] = {}
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     for (variant, seed), rows in sorted(runs.items()):
-        done = out_dir / "runs" / f"{variant}_s{seed}" / "done.json"
-        curve = metric_curve([r["seconds"] for r in rows])
+        done_file = out_dir / "runs" / f"{variant}_s{seed}" / "done.json"
+        done = read_json(done_file, what="run summary") if done_file.exists() else None
+        seconds = np.array([r["seconds"] for r in rows])
+        crashed = np.array([r["crashed"] for r in rows], dtype=bool)
+        curve = metric_curve(seconds)
+        duration = float(done["config"]["duration"]) if done else float("nan")
         entry = summary["variants"].setdefault(variant, {"seeds": {}})
         entry["seeds"][str(seed)] = {
+            "finished": done is not None,
+            "steps": int(done["steps"]) if done else int(seconds.sum()),
             "episodes": len(rows),
+            "duration_limit_s": duration,
             "final_metric": float(curve[-1]) if curve.size else None,
-            "crash_fraction": float(np.mean([r["crashed"] for r in rows])),
-            "mean_seconds": float(np.mean([r["seconds"] for r in rows])),
-            "finished": done.exists(),
-            "steps": int(sum(r["steps"] for r in rows)),
+            "tail_mean_seconds": float(seconds[-TAIL:].mean()),
+            "tail_crash_fraction": float(crashed[-TAIL:].mean()),
+            "tail_time_limit_fraction": float((~crashed[-TAIL:]).mean()),
+            "wall_seconds": float(done["seconds"]) if done else None,
         }
-        if curve.size:
-            curves.setdefault(variant, []).append(curve)
+        if curve.size and done is not None:
+            curves.setdefault(variant, []).append((curve, mean_curve(seconds)))
     for entry in summary["variants"].values():
-        finals = np.array([s["final_metric"] for s in entry["seeds"].values() if s["final_metric"] is not None])
-        entry["n_seeds"] = int(finals.size)
-        if finals.size:
-            entry["final_metric"] = bootstrap_ci(finals, np.mean, seed=0).to_dict()
+        finished = [s for s in entry["seeds"].values() if s["finished"] and s["final_metric"] is not None]
+        entry["n_seeds"] = len(finished)
+        for key in ("final_metric", "tail_mean_seconds", "tail_crash_fraction", "tail_time_limit_fraction"):
+            if finished:
+                values = np.array([s[key] for s in finished])
+                entry[key] = bootstrap_ci(values, np.mean, seed=0).to_dict()
     write_json_atomic(out_dir / "summary.json", summary)
     _plot(curves, out_dir / "drive.png")
     return summary
 
 
-def _plot(curves: dict[str, list[np.ndarray]], path: Path) -> None:
+def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     colours = {"none": "tab:blue", "uniform": "tab:green", "asrn": "tab:red"}
-    for variant in VARIANTS:
-        if variant not in curves:
-            continue
-        n = min(len(c) for c in curves[variant])
-        stack = np.stack([c[:n] for c in curves[variant]])
-        x = np.arange(n) + LAST_EPISODES + BOX - 1
-        label = f"{variant} ({len(stack)} seed{'s' if len(stack) > 1 else ''})"
-        ax.plot(x, stack.mean(axis=0), color=colours[variant], label=label)
-        if len(stack) > 1:
-            ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=colours[variant], alpha=0.2)
-    ax.set_xlabel("episode")
-    ax.set_ylabel(f"longest drive in last {LAST_EPISODES} episodes (s), box {BOX}")
-    ax.set_title(f"DQN on {ENV_ID}: mean over seeds, band = min..max")
-    if ax.lines:
-        ax.legend()
-    else:
-        msg = f"too few episodes for the metric (needs {LAST_EPISODES + BOX - 1})"
-        ax.text(0.5, 0.5, msg, ha="center", transform=ax.transAxes)
+    for k, (ax, offset, ylabel) in enumerate(
+        (
+            (axes[0], LAST_EPISODES + BOX - 1, f"longest drive in last {LAST_EPISODES} episodes (s), box {BOX}"),
+            (axes[1], BOX, f"drive length (s), box {BOX}"),
+        )
+    ):
+        for variant in VARIANTS:
+            if variant not in curves:
+                continue
+            series = [c[k] for c in curves[variant]]
+            n = min(len(c) for c in series)
+            stack = np.stack([c[:n] for c in series])
+            x = np.arange(n) + offset
+            label = f"{variant} ({len(stack)} seed{'s' if len(stack) > 1 else ''})"
+            ax.plot(x, stack.mean(axis=0), color=colours[variant], label=label)
+            if len(stack) > 1:
+                ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=colours[variant], alpha=0.2)
+        ax.set_xlabel("episode")
+        ax.set_ylabel(ylabel)
+        if ax.lines:
+            ax.legend()
+        else:
+            msg = f"no finished run with {LAST_EPISODES + BOX - 1} episodes yet"
+            ax.text(0.5, 0.5, msg, ha="center", transform=ax.transAxes)
+    axes[0].set_title("the paper's fig 7 metric (mean over seeds, band min..max)", fontsize=10)
+    axes[1].set_title("mean drive length (mean over seeds, band min..max)", fontsize=10)
+    fig.suptitle(f"DQN on {ENV_ID}", fontsize=11)
     fig.tight_layout()
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
     fig.savefig(tmp, dpi=120)
@@ -510,7 +603,11 @@ def _main(args) -> int:
     if not args.report_only:
         for variant in args.variant:
             for seed in args.seeds:
-                res = run_seed(variant, seed, out_dir=args.out, config=config, progress=not args.no_progress)
+                try:
+                    res = run_seed(variant, seed, out_dir=args.out, config=config, progress=not args.no_progress)
+                except RunLocked as err:
+                    print(f"{variant} seed {seed}: skipped, {err}")
+                    continue
                 print(
                     f"{variant} seed {seed}: {res['episodes']} episodes in {res['steps']} steps, "
                     f"final metric {res['final_metric']:.2f} s, crashes {res['crash_fraction']:.2f} "
@@ -520,11 +617,15 @@ def _main(args) -> int:
     for variant, entry in summary["variants"].items():
         est = entry.get("final_metric")
         if est is None:
-            print(f"{variant}: too few episodes for the metric")
+            print(f"{variant}: no finished run with enough episodes for the metric")
         else:
+            tail = entry["tail_mean_seconds"]
+            crash = entry["tail_crash_fraction"]
             print(
-                f"{variant}: final metric {est['value']:.2f} s, 95% bootstrap [{est['low']:.2f}, {est['high']:.2f}] "
-                f"over {entry['n_seeds']} seed(s)"
+                f"{variant}: final metric {est['value']:.2f} s [{est['low']:.2f}, {est['high']:.2f}]; last {TAIL} "
+                f"episodes: mean drive {tail['value']:.1f} s [{tail['low']:.1f}, {tail['high']:.1f}], crashes "
+                f"{crash['value']:.2f} [{crash['low']:.2f}, {crash['high']:.2f}] ({entry['n_seeds']} finished seed(s), "
+                "95% bootstrap)"
             )
     print(f"wrote {os.fspath(Path(args.out) / 'summary.json')} and drive.png")
     return 0
