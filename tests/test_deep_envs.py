@@ -172,3 +172,16 @@ def test_reproduce_consultant_refuses_to_overwrite(tmp_path, capsys):
     (tmp_path / "consultant" / "summary.json").write_text("{}")
     assert main(["reproduce", "consultant", "--out", str(tmp_path)]) == 2
     assert "--force" in capsys.readouterr().err
+
+
+def test_drive_run_is_locked_while_another_process_trains_it(tmp_path):
+    import os
+
+    from asrn.experiments.drive import SMOKE, RunLocked, run_seed
+
+    run_dir = tmp_path / "runs" / "none_s0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "lock").write_text(str(os.getppid()))  # a live process
+    with pytest.raises(RunLocked, match="being trained"):
+        run_seed("none", 0, out_dir=tmp_path, config=SMOKE, progress=False)
+    assert (run_dir / "lock").exists()
