@@ -55,6 +55,18 @@ def test_fit_equals_scheme_fit(binning, K, B):
     np.testing.assert_allclose(N, expected.N, rtol=1e-9, atol=1e-9)
 
 
+def test_bin_rule_equals_scheme_bin_index():
+    from asrn.learners.fast import _bin_of
+    from asrn.scheme import bin_index
+
+    # Equal edges (a deterministic arm's v = 0 repeated): v lands in the last of them.
+    edges = np.array([0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 2.0])
+    for v in [0.0, 1e-12, 0.49, 0.5, 0.99, 1.0, 1.5, 2.0, 7.0]:
+        assert _bin_of(v, edges, edges.size) == int(bin_index(v, edges)), v
+    assert _bin_of(0.0, edges, edges.size) == 2 and _bin_of(1.0, edges, edges.size) == 5
+    assert _bin_of(-1.0, np.array([0.0, 1.0]), 2) == 0
+
+
 def test_fit_quantile_by_hand():
     # Sorted v: 0 0 1 1 2 | 3 (dropped): bins of 2; ties keep arrival order (stable sort).
     v = np.array([1.0, 0.0, 2.0, 0.0, 1.0, 3.0])

@@ -44,6 +44,7 @@ def test_every_figure_writes_its_files_and_columns(small_run):
             assert (d / name).is_file(), f"{fig}/{name} missing"
         assert _header(d / f"{fig}.csv") == CONTRACT[fig]
     assert (small_run / "report.md").is_file() and (small_run / "report.html").is_file()
+    assert (small_run / "fig5-asrn" / "fig5-beside.png").is_file()
 
 
 def test_csv_shapes_and_summaries(small_run):
@@ -81,7 +82,7 @@ def test_report_puts_published_beside_measured(small_run):
         assert f"## {fig}" in md
     assert "| quantity | published | measured [95% CI] | consistent |" in md
     html = (small_run / "report.html").read_text()
-    assert html.count('src="data:image/png;base64,') == len(ALL)
+    assert html.count('src="data:image/png;base64,') == len(ALL) + 1  # and fig 5 beside fig5-asrn
 
 
 def test_plots_redraw_from_saved_files(small_run):

@@ -709,6 +709,46 @@ def plot_fig5(fig_dir: Path, name: str = "fig5") -> list[Path]:
     return _save(fig, fig_dir, name)
 
 
+def plot_fig5_beside(plain_dir: Path, asrn_dir: Path) -> list[Path]:
+    """Fig 5 without and with ASRN side by side, each with both borders drawn: where ASRN moves it.
+
+    Written into ``asrn_dir`` as ``fig5-beside.png`` and ``.pdf``.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12.8, 4.8), sharey=True, layout="constrained")
+    borders = {}
+    for ax, (d, name, title) in zip(
+        axes, ((plain_dir, "fig5", "without ASRN"), (asrn_dir, "fig5-asrn", "with ASRN")), strict=True
+    ):
+        data = read_csv(d / f"{name}.csv")
+        summary = read_json(d / "summary.json")
+        sl = np.asarray(summary["grid"]["sigma_left"])
+        sr = np.asarray(summary["grid"]["sigma_right"])
+        dl = sl[1] - sl[0] if sl.size > 1 else 1.0
+        dr = sr[1] - sr[0] if sr.size > 1 else 1.0
+        im = ax.imshow(
+            data["n_right"].reshape(sl.size, sr.size),
+            origin="lower",
+            extent=(sr[0] - dr / 2, sr[-1] + dr / 2, sl[0] - dl / 2, sl[-1] + dl / 2),
+            aspect="auto",
+            vmin=0,
+            vmax=summary["agents"],
+            cmap="viridis",
+            interpolation="nearest",
+        )
+        borders[title] = (sl, np.array([np.nan if b is None else b for b in summary["border_sigma_right"]]))
+        ax.set_title(title, fontsize=16)
+        ax.set_xlabel("Right arm", fontsize=16)
+    for ax in axes:
+        for (title, (sl, b)), style in zip(borders.items(), ("w-", "r.--"), strict=True):
+            inside = np.isfinite(b).any()
+            ax.plot(b, sl, style, lw=1.5, label=f"border {title}" + ("" if inside else ": beyond the grid"))
+        ax.legend(loc="lower right", fontsize=9)
+    axes[0].set_ylabel("Left arm", fontsize=16)
+    fig.colorbar(im, ax=axes)
+    return _save(fig, asrn_dir, "fig5-beside")
+
+
 def read_heatmap(png: Path, n_rows: int, n_cols: int, vmax: float) -> np.ndarray:
     """Cell values of a viridis heat map image drawn like fig 5 (ours or the published one).
 

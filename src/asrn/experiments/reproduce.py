@@ -191,6 +191,10 @@ def run_figures(preset, figures: list[str], out: Path, seed: int, progress: bool
             else:
                 bf.run_fig5(preset, out / job, seed, with_asrn=job == "fig5-asrn", progress=bar.update)
                 bf.PLOTS[job](out / job)
+            if job in ("fig5", "fig5-asrn") and all(
+                (out / f / "summary.json").is_file() for f in ("fig5", "fig5-asrn")
+            ):
+                bf.plot_fig5_beside(out / "fig5", out / "fig5-asrn")
             timings["fig2+fig3" if job in ("fig2", "fig3") else job] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - start
     return timings
@@ -504,6 +508,8 @@ def write_reproduce_report(out: Path) -> tuple[Path, Path]:
             continue
         s = summaries[f]
         figs = [out / f / f"{f}.png", out / f / f"{f}.pdf"]
+        if f == "fig5-asrn":
+            figs.insert(0, out / f / "fig5-beside.png")
         text = _TEXT[f] + "\n\n" + _params(s)
         if f in ("fig5", "fig5-asrn"):
             text += f"\n\nWall time of the grid: {s['wall_time_s']:.1f} s ({s['agent_steps'] / 1e9:.3g}e9 agent-steps)."
