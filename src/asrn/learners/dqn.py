@@ -54,6 +54,7 @@ The noise generator is a :class:`numpy.random.Generator` derived from the model'
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -147,7 +148,8 @@ class ASRNDQN(DQN):
     def _check_supported(self) -> None:
         if self.asrn_scheme is None or self.noise_timing != "store":
             return
-        if self.n_steps > 1:
+        # SB3 < 2.7 has no n-step returns (no ``n_steps`` attribute): 1-step.
+        if getattr(self, "n_steps", 1) > 1:
             raise ValueError(
                 "noise_timing='store' supports n_steps=1 only: n-step returns are summed at sample time; "
                 "use noise_timing='replay' to noise the n-step return"
@@ -234,7 +236,8 @@ class ASRNDQN(DQN):
         losses = []
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+            discounts = getattr(replay_data, "discounts", None)
+            discounts = discounts if discounts is not None else self.gamma
             with th.no_grad():
                 next_q_values, _ = self.q_net_target(replay_data.next_observations).max(dim=1)
                 next_q_values = next_q_values.reshape(-1, 1)
@@ -244,14 +247,7 @@ class ASRNDQN(DQN):
             current_q_values = th.gather(self.q_net(replay_data.observations), dim=1, index=replay_data.actions.long())
             raw_target = target_q_values
             if replay:
-                with th.no_grad():
-                    # One device-to-host copy for both columns: this runs at every gradient step.
-                    pair = th.cat((target_q_values - current_q_values, replay_data.rewards), dim=1).cpu().numpy()
-                v, rewards = np.abs(pair[:, 0]), pair[:, 1]
-                used = self._replay_noise(v, rewards)
-                if used is not rewards:
-                    r_used = th.as_tensor(used, dtype=replay_data.rewards.dtype, device=self.device).reshape(-1, 1)
-                    target_q_values = r_used + bootstrap
+                target_q_values = self._noised_target(replay_data, current_q_values, target_q_values, bootstrap)
             if self.record_td:
                 # Kept as tensors; turned into numpy only if someone reads ``last_td``.
                 self._last_td_tensors = (replay_data, current_q_values.detach(), raw_target, target_q_values)
@@ -285,30 +281,37 @@ class ASRNDQN(DQN):
             rewards_used=self._last_used if self._last_used is not None else rewards,
         )
 
-    def _replay_noise(self, v: np.ndarray, rewards: np.ndarray) -> np.ndarray:
-        """Feed one batch to the scheme; return the rewards to learn from (``rewards`` itself if unchanged)."""
+    def _noised_target(self, data: Any, current_q: th.Tensor, target_q: th.Tensor, bootstrap: th.Tensor) -> th.Tensor:
+        """The TD target with ASRN rewards: ``y' = r' + gamma^k (1 - done) max Q_target`` (eq. 4 in the target)."""
         scheme = self.asrn_scheme
         assert scheme is not None
-        was_calibrated = scheme.calibrated
-        if was_calibrated and scheme.config.refit == "frozen":
-            # The frozen apply phase is eq. 4 alone, r + N_b z with z from the scheme's generator:
-            # done here with the scheme's own noise_std, skipping ASRN.__call__'s per-call
-            # validation and bookkeeping (the hot path of every update; same draws, same counts).
-            if not np.isfinite(v).all():
+        with th.no_grad():
+            v = (target_q - current_q).abs_().view(-1).cpu().numpy()
+        if scheme.calibrated and scheme.config.refit == "frozen":
+            # The hot path of every update once calibrated. The frozen apply phase is eq. 4 alone,
+            # r' = r + N_b z with z from the scheme's generator, so it is done here with the
+            # scheme's own noise_std, skipping ASRN.__call__'s per-call validation and
+            # bookkeeping (the same draws and counts), and added to y = r + bootstrap directly.
+            if not math.isfinite(float(v.sum())):
                 raise ValueError("TD errors must be finite (the Q-network diverged)")
             noise = noise_std(v, scheme.fitted) * scheme.rng.standard_normal(v.shape)
             scheme.seen += v.size
             self._noise_sum += float(np.abs(noise).sum())
             self._noise_count += v.size
-            self._last_used = rewards + noise
-            return self._last_used
+            if self.record_td:
+                self._last_used = data.rewards.view(-1).cpu().numpy() + noise
+            noise_t = th.from_numpy(noise.astype(np.float32)).to(self.device).view(-1, 1)
+            return target_q + noise_t
+        rewards = data.rewards.view(-1).cpu().numpy()
+        was_calibrated = scheme.calibrated
         used = scheme(v, rewards)
         if not was_calibrated and not scheme.calibrated:
             self._last_used = None
-            return rewards
+            return target_q  # still calibrating: SB3's target, untouched
         self._last_used = used
         self._count_noise(used - rewards, was_calibrated)
-        return used
+        r_used = th.as_tensor(used, dtype=data.rewards.dtype, device=self.device).view(-1, 1)
+        return r_used + bootstrap
 
     def _count_noise(self, noise: np.ndarray, was_calibrated: bool) -> None:
         """Accumulate ``|noise|`` over the rewards that were noised (not those of a closing calibration)."""
