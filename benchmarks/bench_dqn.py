@@ -6,7 +6,7 @@ rounds of (time / SB3 DQN time - 1). ASRN calibrates during the warm-up, so ever
 bins TD errors and noises rewards. ASRNDQN with ASRN off (SB3's own update) is timed too, as an
 A/A control: its difference from SB3 DQN is the measurement's noise floor. Target: at most 5%.
 
-    python benchmarks/bench_dqn.py [--steps 500] [--rounds 20] [--env deep-bandit|cartpole]
+    python benchmarks/bench_dqn.py [--steps 500] [--rounds 20] [--env deep-bandit|cartpole|highway]
 """
 
 from __future__ import annotations
@@ -21,14 +21,21 @@ def _make_env(name: str):
 
     from asrn.envs.deep_bandit import DeepBanditEnv
 
-    return DeepBanditEnv(n_features=8) if name == "deep-bandit" else gym.make("CartPole-v1")
+    if name == "deep-bandit":
+        return DeepBanditEnv(n_features=8)
+    if name == "highway":
+        # The driving experiment's env: where the ASRN step is measured against real env steps.
+        from asrn.experiments.drive import DriveConfig, make_env
+
+        return make_env("none", 0, DriveConfig())
+    return gym.make("CartPole-v1")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=500, help="timed environment steps per learn() call")
     parser.add_argument("--rounds", type=int, default=20, help="timed rounds (one learn() call per model each)")
-    parser.add_argument("--env", choices=("deep-bandit", "cartpole"), default="deep-bandit")
+    parser.add_argument("--env", choices=("deep-bandit", "cartpole", "highway"), default="deep-bandit")
     parser.add_argument("--noise-timing", choices=("replay", "store"), default="replay")
     args = parser.parse_args(argv)
 

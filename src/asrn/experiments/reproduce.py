@@ -37,7 +37,15 @@ def register(subparsers) -> None:
             "DIR/<fig>/ (PNG, PDF, CSV, summary.json), then DIR/report.md and DIR/report.html."
         ),
     )
-    p.add_argument("figures", nargs="*", metavar="FIGURE", help=f"any of {', '.join(ALL)}, or all (default: all)")
+    p.add_argument(
+        "figures",
+        nargs="*",
+        metavar="FIGURE",
+        help=(
+            f"any of {', '.join(ALL)}, or all (default: all); or consultant alone: the DQN "
+            "manipulative-consultant experiment (needs asrn[deep])"
+        ),
+    )
     p.add_argument("--out", default="results", metavar="DIR", help="output folder (default: results)")
     p.add_argument("--preset", default="reference", help="reference (default: the published images) or paper")
     p.add_argument("--agents", default=None, metavar="N", help="agents of figs 1-3 and per fig-5 cell")
