@@ -42,6 +42,26 @@ code { background: #f4f4f4; padding: 0 .2rem; }
 """
 
 
+def save_figure(fig, path: Path, dpi: int | None = 120, close: bool = True) -> Path:
+    """Write a matplotlib figure through a temporary file and an atomic rename; close it after.
+
+    An interrupted run never leaves a half-written image behind for a report to embed. Pass
+    ``close=False`` to write the same figure in another format next.
+    """
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        os.replace(tmp, path)
+    finally:
+        if close:
+            plt.close(fig)
+        tmp.unlink(missing_ok=True)
+    return path
+
+
 @dataclass
 class Section:
     """One part of a report: a heading, text (paragraphs split by blank lines), figures, a table."""

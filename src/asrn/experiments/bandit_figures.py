@@ -34,6 +34,7 @@ from asrn._validate import check_int, check_real
 from asrn.envs.bandit import BanditArms
 from asrn.learners.fast import FastRun, simulate
 from asrn.learners.tabular import TabularConfig
+from asrn.reporting import save_figure
 from asrn.scheme import ASRNConfig, read_json, write_json_atomic
 from asrn.stats import Estimate, bootstrap_ci, wilson_interval
 
@@ -604,11 +605,8 @@ def _pyplot():
 
 
 def _save(fig, fig_dir: Path, name: str) -> list[Path]:
-    paths = [fig_dir / f"{name}.png", fig_dir / f"{name}.pdf"]
-    for p in paths:
-        fig.savefig(p, dpi=100 if p.suffix == ".png" else None)
-    _pyplot().close(fig)
-    return paths
+    pdf = save_figure(fig, fig_dir / f"{name}.pdf", dpi=None, close=False)
+    return [save_figure(fig, fig_dir / f"{name}.png", dpi=100), pdf]
 
 
 def plot_fig1(fig_dir: Path, max_agents: int = 10) -> list[Path]:

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from asrn._validate import check_choice, check_int, check_real
+from asrn.reporting import save_figure
 from asrn.scheme import read_json, write_json_atomic
 
 VARIANTS = ("none", "uniform", "asrn")
@@ -352,10 +353,7 @@ def _plot(summary: dict[str, Any], curves: dict[str, np.ndarray], block: int, pa
     axes[0][0].legend(fontsize=8)
     fig.suptitle("Manipulative consultant, DQN (mean over seeds, band: quartiles)", fontsize=11)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 # --------------------------------------------------------------------------------------------

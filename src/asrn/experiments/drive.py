@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from asrn._validate import check_choice, check_int, check_real
+from asrn.reporting import save_figure
 from asrn.scheme import read_json, write_json_atomic
 
 VARIANTS = ("none", "uniform", "asrn")
@@ -565,10 +566,7 @@ def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: Path) ->
     axes[1].set_title("mean drive length (mean over seeds, band min..max)", fontsize=10)
     fig.suptitle(f"DQN on {ENV_ID}", fontsize=11)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 # --------------------------------------------------------------------------------------------

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from asrn.reporting import save_figure
 from asrn.stats import Estimate, bootstrap_ci, iqm_ci, median_ci, stratified_bootstrap_ci, wilson_interval
 
 NAN_ESTIMATE = Estimate(math.nan, math.nan, math.nan, "none")
@@ -179,9 +180,7 @@ def plot_line(summary: MetricSummary, key: str, path: Path) -> Path:
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path) -> Path:
@@ -220,9 +219,7 @@ def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path) -> Path:
                     colour = "k" if shade > 0.6 else "w"
                     ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color=colour, fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 # --------------------------------------------------------------------------------------------
