@@ -35,10 +35,9 @@ from typing import Any
 import numpy as np
 
 from asrn._validate import check_choice, check_int, check_real
+from asrn.experiments.variants import VARIANTS, asrn_config, int_seed
 from asrn.reporting import save_figure
 from asrn.scheme import read_json, write_json_atomic
-
-VARIANTS = ("none", "uniform", "asrn")
 
 
 @dataclass(frozen=True)
@@ -114,12 +113,6 @@ TINY = ConsultantConfig(
 """A tiny size for the tests."""
 
 
-def _int_seed(seed: int | np.random.SeedSequence) -> int:
-    if isinstance(seed, np.random.SeedSequence):
-        return int(seed.generate_state(1)[0] & 0x7FFFFFFF)
-    return check_int("seed", seed, minimum=0)
-
-
 def _run(variant: str, seed: int, config: ConsultantConfig) -> dict[str, Any]:
     """One seed: the scalars and the TD-loss curves."""
     import torch as th
@@ -129,7 +122,6 @@ def _run(variant: str, seed: int, config: ConsultantConfig) -> dict[str, Any]:
     from asrn.envs.deep_bandit import INTERESTING, DeepBanditEnv
     from asrn.envs.wrappers import UniformRewardNoise
     from asrn.learners.dqn import ASRNDQN
-    from asrn.scheme import ASRNConfig
 
     th.set_num_threads(1)
     check_choice("variant", variant, VARIANTS)
@@ -145,7 +137,7 @@ def _run(variant: str, seed: int, config: ConsultantConfig) -> dict[str, Any]:
         )
         return UniformRewardNoise(env, sigma=cfg.sigma_uniform, seed=seed) if variant == "uniform" else env
 
-    asrn = ASRNConfig(calibration=cfg.asrn_calibration, n_bins=cfg.n_bins) if variant == "asrn" else None
+    asrn = asrn_config(variant, cfg.asrn_calibration, cfg.n_bins)
     model = ASRNDQN(
         "MlpPolicy",
         DummyVecEnv([make_env]),
@@ -222,7 +214,7 @@ def run_seed(variant: str, seed: int | np.random.SeedSequence, **params: Any) ->
     Returns scalars only: ``success`` (final greedy policy interesting), the fraction of fresh
     observations on which it is, mean final Q of each choice, the final TD losses of each choice.
     """
-    result = _run(variant, _int_seed(seed), ConsultantConfig(**params))
+    result = _run(variant, int_seed(seed), ConsultantConfig(**params))
     result.pop("_curves")
     return result
 

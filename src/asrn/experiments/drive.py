@@ -48,10 +48,10 @@ from typing import Any
 import numpy as np
 
 from asrn._validate import check_choice, check_int, check_real
+from asrn.experiments.variants import VARIANTS, asrn_config
 from asrn.reporting import save_figure
 from asrn.scheme import read_json, write_json_atomic
 
-VARIANTS = ("none", "uniform", "asrn")
 ENV_ID = "highway-fast-v0"
 EPISODE_FIELDS = ("variant", "seed", "episode", "steps", "seconds", "crashed", "return")
 LAST_EPISODES = 20
@@ -273,13 +273,12 @@ class _Trainer:
         from stable_baselines3.common.vec_env import DummyVecEnv
 
         from asrn.learners.dqn import ASRNDQN
-        from asrn.scheme import ASRNConfig
 
         th.set_num_threads(self.config.torch_threads)
         cfg = self.config
         env = DummyVecEnv([lambda: make_env(self.variant, self.seed, cfg)])
         self.policy_frequency = _policy_frequency(env.envs[0])
-        asrn = ASRNConfig(calibration=cfg.asrn_calibration, n_bins=cfg.n_bins) if self.variant == "asrn" else None
+        asrn = asrn_config(self.variant, cfg.asrn_calibration, cfg.n_bins)
         state_file = self.ckpt_dir / "state.json"
         if state_file.exists():
             state = read_json(state_file, what="checkpoint state")

@@ -31,17 +31,9 @@ if _missing:
     raise ImportError(f"{', '.join(_missing)} not installed")
 
 from asrn.experiments import drive as _drive  # noqa: E402  (after the dependency check)
+from asrn.experiments.variants import VARIANTS, int_seed  # noqa: E402
 
-VARIANTS = _drive.VARIANTS
 _NOT_RESULTS = {"variant", "seed", "seconds", "config", "steps"}
-
-
-def _int_seed(seed: int | np.random.SeedSequence) -> int:
-    # The deep experiments take an int seed. A sweep passes the bare int with seeding="common"
-    # (so a unit equals a direct call) and a SeedSequence with "independent".
-    if isinstance(seed, np.random.SeedSequence):
-        return int(seed.generate_state(1)[0] & 0x7FFFFFFF)
-    return int(seed)
 
 
 def _scalars(result: dict[str, Any]) -> dict[str, Any]:
@@ -116,7 +108,7 @@ DriveParams.__doc__ = (
 def run_drive(params: Any, seed: int | np.random.SeedSequence) -> dict[str, Any]:
     """One run of :func:`asrn.experiments.drive.run_seed` (resuming from its own checkpoint)."""
     result = _drive.run_seed(
-        params.variant, _int_seed(seed), out_dir=params.out_dir, config=_drive_config(params), progress=False
+        params.variant, int_seed(seed), out_dir=params.out_dir, config=_drive_config(params), progress=False
     )
     return _scalars(result)
 
