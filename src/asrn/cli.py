@@ -11,6 +11,7 @@ import importlib
 import sys
 
 from asrn import __version__
+from asrn._io import UsageError
 
 COMMAND_MODULES = [
     "asrn.experiments.demo",
@@ -21,10 +22,6 @@ COMMAND_MODULES = [
     "asrn.sweep.report",
 ]
 """Modules that add a subcommand. Their top level imports only light dependencies."""
-
-
-class UsageError(Exception):
-    """Raised by a subcommand for input it refuses; reported in one line with exit status 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -38,14 +38,13 @@ has ``S_b = 0`` (no evidence of reward variance there), so it receives the full 
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from asrn._io import read_json, write_json_atomic
 from asrn._validate import check_choice, check_finite_array, check_int, check_real
 
 BINNINGS = ("quantile", "uniform")
@@ -493,23 +492,3 @@ def _check_header(state: Any) -> None:
         raise ValueError(
             f"ASRN state has version {state.get('version')!r}; this asrn reads version {STATE_VERSION}"
         )
-
-
-def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` via a temporary file and an atomic rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=1)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def read_json(path: str | os.PathLike[str], what: str = "file") -> Any:
-    """Read JSON, turning a truncated or corrupt file into a clear :class:`ValueError`."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{what} {os.fspath(path)!r} is truncated or not valid JSON: {err}") from err

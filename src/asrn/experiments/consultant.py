@@ -385,7 +385,7 @@ def main(args) -> int:
 
 def reproduce_consultant(out: Path, force: bool = False, progress: bool = True) -> int:
     """``asrn reproduce consultant --out DIR``: the full experiment (20 seeds) into ``DIR/consultant``."""
-    from asrn.cli import UsageError
+    from asrn._io import UsageError
 
     target = Path(out) / "consultant"
     if target.exists() and any(target.iterdir()):

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from asrn.cli import UsageError
+from asrn._io import UsageError
 
 ALL = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig5-asrn")
 

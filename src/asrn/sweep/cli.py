@@ -42,7 +42,7 @@ def _list() -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from asrn.cli import UsageError
+    from asrn._io import UsageError
     from asrn.sweep.runner import run_sweep, summary_line
     from asrn.sweep.spec import load_spec
 
