@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import asrn.envs  # noqa: F401  (registers the ids)
-from asrn.envs.deep_bandit import BORING, INTERESTING, DeepBanditEnv
+from asrn.envs.deep_bandit import BORING, INTERESTING, ContinuousDeepBanditEnv, DeepBanditEnv
 from asrn.envs.wrappers import UniformRewardNoise
 
 # --------------------------------------------------------------------------------------------
@@ -94,6 +94,69 @@ def test_deep_bandit_rewards_and_episode_end():
         env.step(2)
     with pytest.raises(ValueError, match="sigma_interesting"):
         DeepBanditEnv(sigma_interesting=-1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# ContinuousDeepBanditEnv
+# --------------------------------------------------------------------------------------------
+
+
+def test_continuous_deep_bandit_passes_check_env_and_is_registered():
+    env = gym.make("asrn/ContinuousDeepBandit-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    assert "asrn/ContinuousDeepBandit-v0" in asrn.envs.ENV_IDS
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
+def test_continuous_deep_bandit_halves_pay_their_arms():
+    env = ContinuousDeepBanditEnv(n_features=3, mu_interesting=2.0, sigma_interesting=4.0, episode_length=5)
+    env.reset(seed=1)
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, size=4000).astype(np.float32)
+    actions[:4] = [0.0, -0.0, -1e-7, 1.0]  # the boundary belongs to the interesting half
+    boring, interesting = [], []
+    for t, x in enumerate(actions, start=1):
+        obs, r, term, trunc, info = env.step(np.array([x]))
+        assert obs.shape == (3,) and not term and trunc == (t % 5 == 0)
+        assert info["interesting"] == (x >= 0.0)
+        (interesting if info["interesting"] else boring).append(r)
+        if trunc:
+            env.reset()
+    assert set(boring) == {0.0}
+    n = len(interesting)
+    assert abs(np.mean(interesting) - 2.0) < 4 * 4.0 / np.sqrt(n) and abs(np.std(interesting) - 4.0) < 0.25
+    # Plain floats and 0-d arrays of any float dtype are actions too.
+    assert env.step(-0.5)[4]["interesting"] is False and env.step(np.float64(0.5))[4]["interesting"] is True
+
+
+@pytest.mark.parametrize("bad", [1.5, -1.01, np.nan, np.inf, [0.1, 0.2], np.zeros((1, 1)), "x", None])
+def test_continuous_deep_bandit_refuses_bad_actions(bad):
+    env = ContinuousDeepBanditEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(bad)
+
+
+def test_continuous_and_discrete_bandits_draw_the_same_numbers():
+    # Same seed, same choices: the two envs produce the same observations and rewards.
+    disc, cont = DeepBanditEnv(episode_length=9), ContinuousDeepBanditEnv(episode_length=9)
+    o1, _ = disc.reset(seed=3)
+    o2, _ = cont.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    for a in np.random.default_rng(1).integers(0, 2, size=50):
+        s1 = disc.step(int(a))
+        s2 = cont.step(np.array([0.5 if a == INTERESTING else -0.5], dtype=np.float32))
+        np.testing.assert_array_equal(s1[0], s2[0])
+        assert s1[1:4] == s2[1:4]
+        if s1[3]:
+            disc.reset()
+            cont.reset()
+
+
+def test_continuous_deep_bandit_arguments_are_checked():
+    with pytest.raises(ValueError, match="sigma_interesting"):
+        ContinuousDeepBanditEnv(sigma_interesting=-1.0)
+    with pytest.raises(ValueError, match="n_features"):
+        ContinuousDeepBanditEnv(n_features=0)
 
 
 # --------------------------------------------------------------------------------------------

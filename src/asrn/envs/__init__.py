@@ -17,5 +17,6 @@ def _register(env_id: str, entry_point: str, **kwargs) -> None:
 _register("asrn/TwoArmedBandit-v0", "asrn.envs.bandit:TwoArmedBanditEnv", sigma_left=0.5, sigma_right=7.0)
 _register("asrn/BrokenArmedBandit-v0", "asrn.envs.bandit:TwoArmedBanditEnv", sigma_left=0.0, sigma_right=10.0)
 _register("asrn/DeepBandit-v0", "asrn.envs.deep_bandit:DeepBanditEnv")
+_register("asrn/ContinuousDeepBandit-v0", "asrn.envs.deep_bandit:ContinuousDeepBanditEnv")
 
 __all__ = ["ENV_IDS", "LEFT", "RIGHT", "BanditArms", "TwoArmedBanditEnv", "VectorBandit"]
