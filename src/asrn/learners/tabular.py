@@ -32,6 +32,7 @@ import numpy as np
 
 from asrn._validate import check_choice, check_int, check_real
 from asrn.envs.bandit import RIGHT, BanditArms, VectorBandit
+from asrn.experiments.bandit.fig2 import FIG2
 from asrn.scheme import ASRN, ASRNBatch, ASRNConfig
 
 BOOTSTRAPS = ("self", "max")
@@ -43,13 +44,13 @@ RECORDS = ("reward", "prefers_right", "loss", "q")
 class TabularConfig:
     """Hyper-parameters of the tabular Q-learner. Defaults: the reference program's fig 2 run."""
 
-    alpha: float = 0.1
+    alpha: float = FIG2.alpha
     """Learning rate, in (0, 1]."""
-    gamma: float = 0.9
+    gamma: float = FIG2.gamma
     """Discount, in [0, 1)."""
-    epsilon: float = 1.0
+    epsilon: float = FIG2.epsilon
     """Initial exploration rate, in [0, 1]; decayed before every pull."""
-    epsilon_decay: float = 0.999
+    epsilon_decay: float = FIG2.epsilon_decay
     """Factor ``d`` applied to epsilon before every pull, in [0, 1]."""
     bootstrap: str = "self"
     """``"self"``: bootstrap from the pulled arm (reference program, fixed point mu_a/(1-gamma));
