@@ -117,7 +117,10 @@ def test_td_errors_and_calibration_by_hand():
     np.testing.assert_allclose(td.td_used, V_HAND, rtol=1e-6)
     assert model.logger.name_to_value["train/loss"] == pytest.approx(LOSS_HAND, rel=1e-6)
     scheme = model.asrn_scheme
-    assert scheme.calibrated
+    # K = 4 rewards recorded; the fit happens at the next reward (SPEC 1), in the next step.
+    assert scheme.seen == 4 and not scheme.calibrated
+    model.train(gradient_steps=1, batch_size=4)
+    assert scheme.calibrated and scheme.noised == 3
     np.testing.assert_allclose(scheme.edges, EDGES_HAND)
     np.testing.assert_allclose(scheme.S, S_HAND)
     np.testing.assert_allclose(scheme.N, N_HAND)
@@ -127,13 +130,16 @@ def test_noised_targets_by_hand():
     model = _linear_model(ASRNConfig(calibration=4, n_bins=2))
     model.train(gradient_steps=1, batch_size=4)  # calibrates
     rng = copy.deepcopy(model.asrn_scheme.rng)
+    assert not model.asrn_scheme.calibrated
     # Step 2: TD errors under the networks as they are now (the online net moved in step 1).
     q = _q_numpy(model, OBS)[np.arange(4), ACTIONS]
     next_max = _q_numpy_target(model, NEXT_OBS).max(axis=1)
     bootstrap = (1 - np.array(DONES)) * GAMMA * next_max
     v = np.abs(np.array(REWARDS) + bootstrap - q)
     bins = np.where(v >= EDGES_HAND[1], 1, 0)  # the largest b with edge_b <= v, else 0
-    r_used = np.array(REWARDS) + np.array(N_HAND)[bins] * rng.standard_normal(4)
+    # The first reward of this step is the one at which the fit happens: it passes unchanged.
+    r_used = np.array(REWARDS, dtype=np.float64)
+    r_used[1:] += np.array(N_HAND)[bins[1:]] * rng.standard_normal(3)
     y_used = r_used + bootstrap
     model.train(gradient_steps=1, batch_size=4)
     td = model.last_td
@@ -146,7 +152,7 @@ def test_noised_targets_by_hand():
     # Something was noised: the noise is not a no-op.
     assert not np.allclose(r_used, REWARDS)
     model._record_asrn()  # what dump_logs() records
-    assert model.logger.name_to_value["asrn/mean_abs_noise"] == pytest.approx(np.abs(r_used - REWARDS).mean())
+    assert model.logger.name_to_value["asrn/mean_abs_noise"] == pytest.approx(np.abs(r_used - REWARDS).sum() / 3)
 
 
 def _q_numpy_target(model, obs) -> np.ndarray:

@@ -169,16 +169,63 @@ def test_phases_wait_calibrate_apply():
     assert scheme.phase == "wait"
     assert scheme(0.9, 5.0) == 5.0 and scheme(0.9, -5.0) == -5.0  # not recorded
     assert scheme.phase == "calibration"
-    with pytest.raises(ValueError, match="not calibrated yet: 4 more"):
+    with pytest.raises(ValueError, match="not calibrated yet: 5 more"):
         _ = scheme.fitted
     for v, r in [(0.0, 0.0), (0.0, 0.0), (1.0, -1.0), (1.0, 1.0)]:
         assert scheme(v, r) == r
+    assert scheme.phase == "calibration" and not scheme.calibrated  # the fit comes with the next reward
+    assert scheme(0.0, 7.0) == 7.0  # the reward at which the fit happens passes unchanged
     assert scheme.phase == "apply" and scheme.calibrated
     np.testing.assert_allclose(scheme.edges, [0.0, 1.0])
     np.testing.assert_allclose(scheme.S, [0.0, 1.0])
     np.testing.assert_allclose(scheme.N, [1.0, 0.0])
     assert scheme(1.0, 3.0) == 3.0  # noisiest bin: no noise
     assert scheme(0.0, 3.0) != 3.0
+
+
+@pytest.mark.parametrize("wait", [0, 3])
+def test_exactly_wait_plus_k_plus_one_rewards_pass_unchanged(wait):
+    # Counted by hand: wait W, calibration K = 6; rewards 0 .. W+K-1 are wait and calibration,
+    # reward W+K is the one at which the fit happens (unchanged), reward W+K+1 is the first noised.
+    k = 6
+    cfg = ASRNConfig(calibration=k, n_bins=2, wait=wait)
+    v = np.array([0.0] * (wait + 3) + [1.0] * 3 + [0.0] * 10)  # bin 0 gets the v = 0 pairs
+    r = np.array([0.0] * (wait + 3) + [-1.0, 1.0, -1.0] + [5.0] * 10)  # bin 0: S = 0, so N_0 > 0
+    one = ASRN(cfg, rng=1)
+    for out in ([one(v[i], r[i]) for i in range(len(r))], ASRN(cfg, rng=1)(v, r)):
+        assert np.flatnonzero(np.asarray(out) != r)[0] == wait + k + 1
+    batch = ASRNBatch(1, cfg, np.random.default_rng(1))
+    out = np.array([batch(v[i : i + 1], r[i : i + 1])[0] for i in range(len(r))])
+    assert np.flatnonzero(out != r)[0] == wait + k + 1
+
+
+def test_frozen_noise_equals_calling_the_scheme():
+    cfg = ASRNConfig(calibration=10, n_bins=2)
+    rng = np.random.default_rng(2)
+    v, r = np.abs(rng.standard_normal(40)), rng.standard_normal(40)
+    a, b = ASRN(cfg, rng=3), ASRN(cfg, rng=3)
+    a(v[:11], r[:11])
+    b(v[:11], r[:11])
+    assert a.calibrated and b.calibrated
+    np.testing.assert_array_equal(a(v[11:], r[11:]), r[11:] + b.frozen_noise(v[11:]))
+    assert a.seen == b.seen == 40 and a.noised == b.noised == 29
+    assert a.noise_var_sum == pytest.approx(b.noise_var_sum)
+    assert a.noise_rms == pytest.approx(np.sqrt(np.mean(noise_std(v[11:], a.fitted) ** 2)))
+    with pytest.raises(ValueError, match="finite numbers >= 0"):
+        b.frozen_noise(np.array([0.1, -1.0]))
+    with pytest.raises(ValueError, match="finite numbers >= 0"):
+        b.frozen_noise(np.array([np.nan]))
+    with pytest.raises(ValueError, match="calibrated"):
+        ASRN(cfg, rng=0).frozen_noise(v)
+
+
+def test_uniform_sigma_control_noises_every_bin_alike():
+    cfg = ASRNConfig(calibration=10, n_bins=2, uniform_sigma=0.7)
+    scheme = ASRN(cfg, rng=0)
+    scheme(np.linspace(0, 1, 11), np.linspace(-1, 1, 11))
+    np.testing.assert_array_equal(scheme.N, [0.7, 0.7])
+    scheme(np.array([0.0, 1.0]), np.array([0.0, 0.0]))
+    assert scheme.noise_rms == pytest.approx(0.7)
 
 
 def test_batch_straddling_phases_equals_one_at_a_time():
@@ -213,6 +260,8 @@ def test_window_refit_follows_a_changing_environment():
     v1 = np.r_[np.zeros(50), np.ones(50)]
     r1 = np.r_[rng.standard_normal(50) * 2, np.zeros(50)]
     scheme(v1, r1)
+    assert not scheme.calibrated
+    scheme(0.0, 0.0)  # the fit happens at the next reward
     assert scheme.N[0] == 0 and scheme.N[1] > 1
     # Phase 2: the reverse. After a full window the fit has followed.
     for _ in range(3):
@@ -222,7 +271,7 @@ def test_window_refit_follows_a_changing_environment():
 
 def test_frozen_fit_never_changes():
     scheme = ASRN(ASRNConfig(calibration=10, n_bins=2), rng=0)
-    scheme(np.arange(10.0), np.arange(10.0))
+    scheme(np.arange(11.0), np.arange(11.0))
     before = scheme.fitted
     scheme(np.arange(100.0), np.zeros(100))
     assert scheme.fitted is before

@@ -8,11 +8,12 @@ the environment is, in four phases counted in rewards seen:
 1. *wait* (``wait`` rewards, default 0): rewards pass unchanged and nothing is recorded;
 2. *calibration* (``calibration`` = K rewards): the pairs ``(v_t, r_t)`` are recorded, rewards
    pass unchanged;
-3. *fit*, once when calibration ends (paper eqs. 2-3): the K pairs are split into ``n_bins`` bins
-   by ``v``; bin ``b`` gets the population standard deviation ``S_b`` of its rewards, and the
-   noise ``N_b = sqrt(S_max^2 - S_b^2)``;
+3. *fit*, once, at the reward that follows the K calibration rewards (paper eqs. 2-3): the K
+   pairs are split into ``n_bins`` bins by ``v``; bin ``b`` gets the population standard deviation
+   ``S_b`` of its rewards, and the noise ``N_b = sqrt(S_max^2 - S_b^2)``. That reward, as in the
+   reference program, is neither recorded nor noised: it passes unchanged;
 4. *apply* (paper eq. 4): every later reward becomes ``r'_t ~ Normal(r_t, N_b^2)``, ``b`` the bin
-   of ``v_t``.
+   of ``v_t``. So exactly ``wait + K + 1`` rewards pass unchanged before the first noised one.
 
 The noise has mean zero, so mean rewards are unchanged, and after it every bin's reward variance
 is ``S_b^2 + N_b^2 = S_max^2``: boring (low-variance) areas look as noisy as interesting ones.
@@ -50,7 +51,8 @@ from asrn._validate import check_choice, check_finite_array, check_int, check_re
 BINNINGS = ("quantile", "uniform")
 REFITS = ("frozen", "window")
 STATE_FORMAT = "asrn-state"
-STATE_VERSION = 1
+STATE_VERSION = 2
+"""Version 2 adds the noise statistics (``noised``, ``noise_var_sum``); version 1 states still load."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -132,8 +134,7 @@ def fit(v: Any, r: Any, n_bins: int = 10, binning: str = "quantile") -> ASRNFit:
     K = v.shape[-1]
     if K < n_bins:
         raise ValueError(
-            f"calibration length K must be >= n_bins ({n_bins}) so that every bin gets a sample, "
-            f"got K = {K}"
+            f"calibration length K must be >= n_bins ({n_bins}) so that every bin gets a sample, got K = {K}"
         )
     if binning == "quantile":
         edges, S = _fit_quantile(v, r, n_bins)
@@ -217,6 +218,11 @@ class ASRNConfig:
     """With ``refit="window"``: how many recent pairs a refit uses (default: ``calibration``)."""
     refit_interval: int | None = None
     """With ``refit="window"``: rewards between refits (default: ``window``)."""
+    uniform_sigma: float | None = None
+    """A control, not ASRN: after the fit every bin's noise is this one sigma instead of ``N_b``.
+    With the sigma set to the RMS noise ASRN added (:attr:`ASRN.noise_rms`) it is the
+    ``uniform-matched`` control: the same timing, plumbing and amount of noise, without the
+    adaptivity."""
 
     def __post_init__(self) -> None:
         check_int("n_bins", self.n_bins, minimum=1)
@@ -228,6 +234,8 @@ class ASRNConfig:
             check_int("window", self.window, minimum=self.n_bins)
         if self.refit_interval is not None:
             check_int("refit_interval", self.refit_interval, minimum=1)
+        if self.uniform_sigma is not None:
+            check_real("uniform_sigma", self.uniform_sigma, low=0.0)
 
     @property
     def window_size(self) -> int:
@@ -264,6 +272,10 @@ class ASRN:
         self._r: list[float] = []
         self._fit: ASRNFit | None = None
         self._since_fit = 0
+        self.noised = 0
+        """Rewards noised so far (the apply phase)."""
+        self.noise_var_sum = 0.0
+        """Sum of ``N_b^2`` over the noised rewards: see :attr:`noise_rms`."""
 
     # -- phases ------------------------------------------------------------------------------
 
@@ -282,7 +294,7 @@ class ASRN:
     def fitted(self) -> ASRNFit:
         """The fitted state. Raises :class:`ValueError` before calibration has ended."""
         if self._fit is None:
-            remaining = self.config.wait + self.config.calibration - self.seen
+            remaining = self.config.wait + self.config.calibration + 1 - self.seen
             raise ValueError(
                 f"ASRN is not calibrated yet: {remaining} more reward(s) are needed "
                 f"(wait={self.config.wait}, calibration={self.config.calibration})"
@@ -301,6 +313,15 @@ class ASRN:
     def N(self) -> np.ndarray:
         return self.fitted.N
 
+    @property
+    def noise_rms(self) -> float:
+        """Root mean square of the noise std ``N_b`` over the rewards noised so far (NaN before any).
+
+        Pooled over runs as ``sqrt(sum(noise_var_sum) / sum(noised))``, it is the sigma of the
+        ``uniform-matched`` control.
+        """
+        return float(np.sqrt(self.noise_var_sum / self.noised)) if self.noised else float("nan")
+
     # -- processing --------------------------------------------------------------------------
 
     def __call__(self, v: Any, r: Any) -> Any:
@@ -318,27 +339,62 @@ class ASRN:
             i = self._process_segment(v_arr, r_arr, out, i)
         return float(out[0]) if scalar else out
 
+    def frozen_noise(self, v: Any) -> np.ndarray:
+        """The noise ``N_b z`` (``z`` standard normal) of a batch of update magnitudes, for a fitted,
+        frozen scheme: the hot path of a learner that adds the noise to its targets itself.
+
+        The same draws and counts as calling the scheme on the batch (``r' = r + noise``), with one
+        cheap check of the batch instead of the per-phase bookkeeping. Raises :class:`ValueError`
+        before the fit, for ``refit != "frozen"``, and for a ``v`` that is not a 1-D array of finite
+        non-negative numbers.
+        """
+        if self._fit is None or self.config.refit != "frozen":
+            raise ValueError("frozen_noise needs a calibrated scheme with refit='frozen'")
+        v = np.asarray(v, dtype=np.float64)
+        if v.ndim != 1 or not (v.size == 0 or (v.min() >= 0.0 and np.isfinite(v.sum()))):
+            raise ValueError("v (update magnitudes) must be a 1-D array of finite numbers >= 0")
+        scale = noise_std(v, self._fit)
+        self._count_noised(scale)
+        return scale * self.rng.standard_normal(scale.shape)
+
+    def apply_frozen(self, v: Any, r: Any) -> np.ndarray:
+        """``r' = r + N_b z`` for a batch (see :meth:`frozen_noise`)."""
+        r = np.asarray(r, dtype=np.float64)
+        if r.shape != np.shape(v):
+            raise ValueError(f"v and r must have one shape, got {np.shape(v)} and {r.shape}")
+        return check_finite_array("noised rewards", r + self.frozen_noise(v))
+
+    def _count_noised(self, scale: np.ndarray) -> None:
+        self.seen += scale.size
+        self.noised += scale.size
+        self.noise_var_sum += float(np.dot(scale, scale))
+
     def _process_segment(self, v: np.ndarray, r: np.ndarray, out: np.ndarray, i: int) -> int:
         cfg = self.config
         n = len(r)
         if self._fit is None:
+            boundary = cfg.wait + cfg.calibration
             if self.seen < cfg.wait:
                 take = min(n - i, cfg.wait - self.seen)
-            else:
-                take = min(n - i, cfg.wait + cfg.calibration - self.seen)
+            elif self.seen < boundary:
+                take = min(n - i, boundary - self.seen)
                 self._v.extend(v[i : i + take].tolist())
                 self._r.extend(r[i : i + take].tolist())
-            self.seen += take
-            if self.seen == cfg.wait + cfg.calibration:
+            else:
+                # The reference program fits at the reward after the K calibration rewards; that
+                # reward is neither recorded nor noised.
                 self._refit()
+                take = 1
+            self.seen += take
             return i + take
         if cfg.refit == "frozen":
             take = n - i
         else:
             take = min(n - i, cfg.interval - self._since_fit)
         seg = slice(i, i + take)
-        out[seg] = noised_rewards(r[seg], v[seg], self._fit, self.rng)
-        self.seen += take
+        scale = noise_std(v[seg], self._fit)
+        out[seg] = r[seg] + scale * self.rng.standard_normal(scale.shape)
+        self._count_noised(scale)
         if cfg.refit == "window":
             self._v.extend(v[seg].tolist())
             self._r.extend(r[seg].tolist())
@@ -353,6 +409,8 @@ class ASRN:
             del self._v[: -cfg.window_size]
             del self._r[: -cfg.window_size]
         self._fit = fit(np.array(self._v), np.array(self._r), cfg.n_bins, cfg.binning)
+        if cfg.uniform_sigma is not None:
+            self._fit = ASRNFit(edges=self._fit.edges, S=self._fit.S, N=np.full_like(self._fit.S, cfg.uniform_sigma))
         self._since_fit = 0
         if cfg.refit == "frozen":
             self._v, self._r = [], []
@@ -371,6 +429,8 @@ class ASRN:
             "buffer_r": list(self._r),
             "fit": None if self._fit is None else self._fit.to_dict(),
             "rng": _rng_state(self.rng),
+            "noised": self.noised,
+            "noise_var_sum": self.noise_var_sum,
         }
 
     @classmethod
@@ -384,6 +444,8 @@ class ASRN:
             scheme._v = [float(x) for x in state["buffer_v"]]
             scheme._r = [float(x) for x in state["buffer_r"]]
             scheme._fit = None if state["fit"] is None else ASRNFit.from_dict(state["fit"])
+            scheme.noised = check_int("noised", state.get("noised", 0), minimum=0)
+            scheme.noise_var_sum = check_real("noise_var_sum", state.get("noise_var_sum", 0.0), low=0.0)
         except (KeyError, TypeError) as err:
             raise ValueError(f"ASRN state is incomplete or malformed: {err!r}") from err
         if len(scheme._v) != len(scheme._r):
@@ -430,11 +492,14 @@ class ASRNBatch:
         if self.fitted is not None:
             scale = noise_std(v, self.fitted)
             return r + scale * self.rng.standard_normal(self.n)
-        if t >= 0:
+        if 0 <= t < cfg.calibration:
             self._v[t] = v
             self._r[t] = r
-            if t == cfg.calibration - 1:
-                self.fitted = fit(self._v.T, self._r.T, cfg.n_bins, cfg.binning)
+        elif t == cfg.calibration:
+            # The fit happens at the reward after the K calibration rewards, which passes unchanged.
+            self.fitted = fit(self._v.T, self._r.T, cfg.n_bins, cfg.binning)
+            if cfg.uniform_sigma is not None:
+                self.fitted = ASRNFit(self.fitted.edges, self.fitted.S, np.full_like(self.fitted.S, cfg.uniform_sigma))
         return r
 
 
@@ -488,7 +553,7 @@ def _rng_from_state(state: dict[str, Any]) -> np.random.Generator:
 def _check_header(state: Any) -> None:
     if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
         raise ValueError(f"not an ASRN state (expected format {STATE_FORMAT!r})")
-    if state.get("version") != STATE_VERSION:
+    if state.get("version") not in (1, STATE_VERSION):
         raise ValueError(
-            f"ASRN state has version {state.get('version')!r}; this asrn reads version {STATE_VERSION}"
+            f"ASRN state has version {state.get('version')!r}; this asrn reads versions 1 to {STATE_VERSION}"
         )

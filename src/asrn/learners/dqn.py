@@ -64,7 +64,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from torch.nn import functional as F
 
 from asrn._validate import check_choice
-from asrn.scheme import ASRN, ASRNConfig, noise_std
+from asrn.scheme import ASRN, ASRNConfig
 
 NOISE_TIMINGS = ("replay", "store")
 _NOISE_STREAM = 0x5A52  # spawn key that separates the noise stream from other uses of the seed
@@ -184,10 +184,10 @@ class ASRNDQN(DQN):
         scheme = self.asrn_scheme
         if scheme is not None and self.noise_timing == "store" and self.num_timesteps > self.learning_starts:
             v = self._store_time_td(buffer_action, new_obs, reward, dones, infos)
-            was_calibrated = scheme.calibrated
+            noised_before = scheme.noised
             used = np.asarray(scheme(v, reward), dtype=np.float64)
-            if scheme.calibrated:
-                self._count_noise(used - reward, was_calibrated)
+            if scheme.noised > noised_before:
+                self._count_noise(used - reward, scheme.noised - noised_before)
             reward = used.astype(reward.dtype, copy=False)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
@@ -288,14 +288,12 @@ class ASRNDQN(DQN):
         with th.no_grad():
             v = (target_q - current_q).abs_().view(-1).cpu().numpy()
         if scheme.calibrated and scheme.config.refit == "frozen":
-            # The hot path of every update once calibrated. The frozen apply phase is eq. 4 alone,
-            # r' = r + N_b z with z from the scheme's generator, so it is done here with the
-            # scheme's own noise_std, skipping ASRN.__call__'s per-call validation and
-            # bookkeeping (the same draws and counts), and added to y = r + bootstrap directly.
+            # The hot path of every update once calibrated: eq. 4 alone, r' = r + N_b z, drawn by
+            # the scheme's own frozen_noise (the same draws and counts as calling the scheme) and
+            # added to y = r + bootstrap directly.
             if not math.isfinite(float(v.sum())):
                 raise ValueError("TD errors must be finite (the Q-network diverged)")
-            noise = noise_std(v, scheme.fitted) * scheme.rng.standard_normal(v.shape)
-            scheme.seen += v.size
+            noise = scheme.frozen_noise(v)
             self._noise_sum += float(np.abs(noise).sum())
             self._noise_count += v.size
             if self.record_td:
@@ -303,22 +301,18 @@ class ASRNDQN(DQN):
             noise_t = th.from_numpy(noise.astype(np.float32)).to(self.device).view(-1, 1)
             return target_q + noise_t
         rewards = data.rewards.view(-1).cpu().numpy()
-        was_calibrated = scheme.calibrated
+        noised_before = scheme.noised
         used = scheme(v, rewards)
-        if not was_calibrated and not scheme.calibrated:
+        if scheme.noised == noised_before:
             self._last_used = None
-            return target_q  # still calibrating: SB3's target, untouched
+            return target_q  # calibrating, or the reward at which the fit happens: SB3's target, untouched
         self._last_used = used
-        self._count_noise(used - rewards, was_calibrated)
+        self._count_noise(used - rewards, scheme.noised - noised_before)
         r_used = th.as_tensor(used, dtype=data.rewards.dtype, device=self.device).view(-1, 1)
         return r_used + bootstrap
 
-    def _count_noise(self, noise: np.ndarray, was_calibrated: bool) -> None:
-        """Accumulate ``|noise|`` over the rewards that were noised (not those of a closing calibration)."""
-        scheme = self.asrn_scheme
-        assert scheme is not None
-        cfg = scheme.config
-        applied = noise.size if was_calibrated else min(noise.size, scheme.seen - cfg.wait - cfg.calibration)
+    def _count_noise(self, noise: np.ndarray, applied: int) -> None:
+        """Accumulate ``|noise|`` over the ``applied`` rewards that were noised (zeros elsewhere)."""
         self._noise_sum += float(np.abs(noise).sum())
         self._noise_count += applied
 
@@ -333,6 +327,7 @@ class ASRNDQN(DQN):
             return
         self.logger.record("asrn/calibrated", int(scheme.calibrated))
         self.logger.record("asrn/seen", scheme.seen)
+        self.logger.record("asrn/noise_rms", scheme.noise_rms)
         if self._noise_count:
             self.logger.record("asrn/mean_abs_noise", self._noise_sum / self._noise_count)
             self._noise_sum, self._noise_count = 0.0, 0
