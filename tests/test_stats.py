@@ -125,3 +125,25 @@ def test_stratified_deterministic_and_validated():
         stratified_bootstrap_ci(scores, n_resamples=0)
     with pytest.raises(ValueError, match="empty"):
         iqm(np.array([]))
+
+
+def test_probability_of_improvement_by_hand():
+    from asrn.stats import probability_of_improvement
+
+    # Pairs (x, y): 3 > 1, 3 > 2, 3 = 3; 1 < 2, 1 = 1, 1 < 3 -> (3 + 0.5 * 2) / 6
+    est = probability_of_improvement(np.array([3.0, 1.0]), np.array([1.0, 2.0, 3.0]), n_resamples=200)
+    assert est.value == pytest.approx((2 + 0.5 * 2) / 6)
+    assert 0.0 <= est.low <= est.value <= est.high <= 1.0
+    same = probability_of_improvement(np.arange(10.0), np.arange(10.0), n_resamples=500)
+    assert same.value == 0.5 and same.low < 0.5 < same.high
+    assert probability_of_improvement(np.ones(5) * 2, np.ones(5), n_resamples=50).value == 1.0
+    with pytest.raises(ValueError, match="finite"):
+        probability_of_improvement(np.array([np.nan]), np.array([1.0]))
+
+
+def test_detectable_difference():
+    from asrn.stats import detectable_difference
+
+    # (1.95996 + 0.84162) * sqrt(2 / 10) = 1.2529
+    assert detectable_difference(1.0, 10) == pytest.approx(1.2529, abs=1e-3)
+    assert detectable_difference(2.0, 10) == pytest.approx(2 * 1.2529, abs=2e-3)

@@ -150,3 +150,58 @@ def stratified_bootstrap_ci(
     tail = (1 - confidence) / 2
     low, high = np.quantile(stats, [tail, 1 - tail])
     return Estimate(float(statistic(s[None])[0]), float(low), float(high), "stratified-bootstrap-percentile")
+
+
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``P(X > Y) + P(X = Y) / 2`` for the last axes of ``x`` (..., n) and ``y`` (..., m)."""
+    diff = x[..., :, None] - y[..., None, :]
+    return ((diff > 0).mean(axis=(-2, -1)) + 0.5 * (diff == 0).mean(axis=(-2, -1))).astype(np.float64)
+
+
+def probability_of_improvement(
+    x: np.ndarray,
+    y: np.ndarray,
+    confidence: float = 0.95,
+    n_resamples: int = 10000,
+    seed: int = 0,
+    batch: int = 1000,
+) -> Estimate:
+    """Probability that a run of ``x`` scores higher than a run of ``y``, with its interval.
+
+    ``P(X > Y) + P(X = Y) / 2`` over every pair of runs (the Mann-Whitney U statistic divided by
+    ``n m``), as in rliable (Agarwal et al., 2021) for one task. 0.5 means no difference; the
+    interval is a percentile bootstrap that resamples the runs of ``x`` and of ``y`` independently
+    (a stratified bootstrap with the two algorithms as strata).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.ndim != 1 or y.ndim != 1 or x.size == 0 or y.size == 0:
+        raise ValueError(f"x and y must be non-empty 1-D arrays, got shapes {x.shape} and {y.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError("x and y must be finite")
+    n_resamples = check_int("n_resamples", n_resamples, minimum=1)
+    batch = check_int("batch", batch, minimum=1)
+    confidence = check_real("confidence", confidence, low=0.0, high=1.0, low_open=True, high_open=True)
+    rng = np.random.default_rng(seed)
+    stats = np.empty(n_resamples)
+    for start in range(0, n_resamples, batch):
+        m = min(batch, n_resamples - start)
+        xi = rng.integers(0, x.size, size=(m, x.size))
+        yi = rng.integers(0, y.size, size=(m, y.size))
+        stats[start : start + m] = _improvement(x[xi], y[yi])
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(stats, [tail, 1 - tail])
+    return Estimate(float(_improvement(x, y)), float(low), float(high), "stratified-bootstrap-percentile-poi")
+
+
+def detectable_difference(sd: float, n: int, m: int | None = None, alpha: float = 0.05, power: float = 0.8) -> float:
+    """The smallest true difference of means that a two-sided test at level ``alpha`` detects with
+    probability ``power`` from ``n`` and ``m`` runs of standard deviation ``sd`` (normal approximation:
+    ``(z_{1-alpha/2} + z_{power}) sd sqrt(1/n + 1/m)``)."""
+    from statistics import NormalDist
+
+    n = check_int("n", n, minimum=1)
+    m = n if m is None else check_int("m", m, minimum=1)
+    sd = check_real("sd", sd, low=0.0)
+    z = NormalDist().inv_cdf(1 - alpha / 2) + NormalDist().inv_cdf(power)
+    return float(z * sd * np.sqrt(1 / n + 1 / m))
