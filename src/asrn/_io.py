@@ -4,15 +4,35 @@ It imports nothing of ``asrn``, so any module may use it without an import cycle
 line included. Every file the package writes goes through :func:`atomic_write`: a temporary file
 in the same folder, flushed and synced, then an atomic rename, so a crash, a kill or a full disk
 never leaves half a file where a whole one is expected.
+
+Output folders (``--out``) are owned through :class:`OutputDir`: asrn writes only inside it,
+never overwrites or deletes a file it did not write (not even with ``force``), and replaces what
+an earlier run wrote only with ``force``. What it wrote is listed, with each file's SHA-256, in
+``DIR/.asrn-written.json``; a file changed since asrn wrote it counts as the user's. A command
+uses it as::
+
+    out = OutputDir(args.out, force=args.force)    # refuses "", a plain file, a read-only folder
+    out.claim("fig2/fig2.png", "fig2/fig2.csv")     # before the run: refuses foreign files by name
+    out.write_text("report.md", text)               # or write_bytes / write_json / write_csv
+    out.save_figure(fig, "fig2/fig2.png")
+    out.record(path)                                # after writing a claimed path some other way
+
+Text for people: :func:`clean_terminal` strips control characters (ANSI/OSC escapes) from anything
+echoed to a terminal; :func:`csv_text` / :func:`csv_untext` neutralise spreadsheet formulas in CSV
+text cells reversibly (numbers stay numbers).
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import errno
+import hashlib
 import io
 import json
 import os
+import re
+import stat
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
@@ -60,9 +80,7 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
         fh.write(data)
 
 
-def write_json_atomic(
-    path: str | os.PathLike[str], data: Any, indent: int | None = 1, allow_nan: bool = True
-) -> None:
+def write_json_atomic(path: str | os.PathLike[str], data: Any, indent: int | None = 1, allow_nan: bool = True) -> None:
     """Write ``data`` as JSON to ``path`` atomically (``allow_nan=False`` refuses NaN and infinities)."""
     text = json.dumps(data, indent=indent, allow_nan=allow_nan) + "\n"
     write_text_atomic(path, text)
@@ -74,12 +92,19 @@ def write_csv_atomic(
     fieldnames: Sequence[str],
 ) -> None:
     """Write a CSV with a header row atomically; ``rows`` are mappings or sequences."""
+    write_text_atomic(path, csv_string(rows, fieldnames))
+
+
+def csv_string(rows: Iterable[Mapping[str, Any]] | Iterable[Sequence[Any]], fieldnames: Sequence[str]) -> str:
+    """CSV text with a header row; text cells that a spreadsheet would run as a formula are
+    neutralised by :func:`csv_text` (numbers, numeric strings included, are written as they are)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(fieldnames)
+    writer.writerow([csv_text(str(k)) for k in fieldnames])
     for row in rows:
-        writer.writerow([row.get(k, "") for k in fieldnames] if isinstance(row, Mapping) else list(row))
-    write_text_atomic(path, buf.getvalue())
+        cells = [row.get(k, "") for k in fieldnames] if isinstance(row, Mapping) else list(row)
+        writer.writerow([csv_text(c) if isinstance(c, str) else c for c in cells])
+    return buf.getvalue()
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int | None = 120, close: bool = True) -> Path:
@@ -113,9 +138,296 @@ def read_json(path: str | os.PathLike[str], what: str = "file") -> Any:
         raise ValueError(f"cannot read {what} {os.fspath(path)!r}: {err.strerror or err}") from err
 
 
+# --------------------------------------------------------------------------------------------
+# Text for people: terminals and spreadsheets
+# --------------------------------------------------------------------------------------------
+
+_ESCAPE_SEQUENCE = re.compile(
+    r"\x1b\[[0-?]*[ -/]*[@-~]"  # CSI: colours, cursor moves
+    r"|\x1b\][^\x07\x1b]*(?:\x07|\x1b\\)?"  # OSC: window titles, hyperlinks
+    r"|\x1b[PX^_][^\x1b]*(?:\x1b\\)?"  # DCS, SOS, PM, APC strings
+    r"|\x1b[@-_]?"  # any other escape
+)
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def clean_terminal(text: Any, keep_newlines: bool = False) -> str:
+    """``text`` with escape sequences and control characters removed, safe to echo to a terminal.
+
+    Tabs are kept; newlines become spaces unless ``keep_newlines`` (one message, one line).
+    Bidirectional overrides go too, so a file name cannot display as another.
+    """
+    text = _ESCAPE_SEQUENCE.sub("", str(text))
+    if not keep_newlines:
+        text = text.replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
+    return _CONTROL.sub("", text)
+
+
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "\n", "|", "%")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _formula_like(text: str) -> bool:
+    body = text.lstrip("'")
+    return body[:1] in _FORMULA_START and not _is_number(body) if body else False
+
+
+def csv_text(text: str) -> str:
+    """A text cell a spreadsheet shows as text: a leading ``'`` before ``=``, ``+``, ``-``, ``@``...
+
+    Numbers (``-1.5``) are left alone. Reversible by :func:`csv_untext`: a text that already
+    starts with quotes before such a character gets one more.
+    """
+    return "'" + text if _formula_like(text) else text
+
+
+def csv_untext(text: str) -> str:
+    """The inverse of :func:`csv_text`."""
+    return text[1:] if text.startswith("'") and _formula_like(text[1:]) else text
+
+
+# --------------------------------------------------------------------------------------------
+# Output folders that asrn owns
+# --------------------------------------------------------------------------------------------
+
+WRITTEN_LIST = ".asrn-written.json"
+WRITTEN_FORMAT = "asrn-written"
+WRITTEN_VERSION = 1
+_NOT_WRITABLE = (errno.EACCES, errno.EPERM, errno.EROFS)
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _lstat(path: Path) -> os.stat_result | None:
+    try:
+        return path.lstat()
+    except FileNotFoundError:
+        return None
+
+
+class OutputDir:
+    """The folder a command writes into (``--out``), and the list of what asrn wrote there.
+
+    - ``path`` must not be empty, a plain file, or a folder this process cannot write; it is
+      created (with its parents) if missing. The folder itself may be a symbolic link (the user
+      named it); every folder asrn creates or enters below it must be a real folder.
+    - :meth:`claim` checks paths before anything is written: a file there that asrn did not
+      write (or that changed since) is refused, naming it, whatever ``force`` says; a file an
+      earlier run wrote is refused without ``force``, replaced with it. Files this object wrote
+      may always be rewritten.
+    - :meth:`own_tree` gives a subfolder whose files all belong to one tool (a sweep's units).
+    - Every write is atomic, and the list ``.asrn-written.json`` is rewritten atomically after it.
+
+    Errors are :class:`UsageError` (exit status 2 at the command line).
+    """
+
+    def __init__(self, path: str | os.PathLike[str] | None, force: bool = False, option: str = "--out"):
+        if path is None or os.fspath(path).strip() == "":
+            raise UsageError(f"{option}: empty path; name the folder to write into")
+        self.path = Path(path)
+        self.force = bool(force)
+        self.option = option
+        self._mine: set[str] = set()
+        self._make_root()
+        self._written = self._read_list()
+
+    # -- checks ------------------------------------------------------------------------------
+
+    def _make_root(self) -> None:
+        shown = os.fspath(self.path)
+        if self.path.exists() and not self.path.is_dir():
+            raise UsageError(f"{self.option} {shown!r} exists and is not a folder")
+        if self.path.is_symlink() and not self.path.exists():
+            raise UsageError(f"{self.option} {shown!r} is a broken symbolic link")
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise UsageError(f"{self.option} {shown!r}: cannot create the folder: {err.strerror or err}") from None
+        if not os.access(self.path, os.W_OK | os.X_OK):
+            raise UsageError(f"{self.option} {shown!r} is not writable")
+
+    def _read_list(self) -> dict[str, dict[str, Any]]:
+        path = self.path / WRITTEN_LIST
+        st = _lstat(path)
+        if st is None:
+            return {}
+        bad = UsageError(f"{os.fspath(path)!r} is not a list of files asrn wrote; remove it or choose another folder")
+        if not stat.S_ISREG(st.st_mode):
+            raise bad
+        try:
+            data = read_json(path, "list of written files")
+        except ValueError:
+            raise bad from None
+        files = data.get("files") if isinstance(data, dict) else None
+        if (
+            data.get("format") != WRITTEN_FORMAT
+            or data.get("version") != WRITTEN_VERSION
+            or not isinstance(files, dict)
+        ):
+            raise bad
+        return {
+            k: v
+            for k, v in files.items()
+            if isinstance(k, str) and isinstance(v, dict) and isinstance(v.get("sha256"), str)
+        }
+
+    def _relative(self, name: str | os.PathLike[str]) -> str:
+        p = Path(name)
+        if p.is_absolute():
+            try:
+                p = Path(os.path.abspath(p)).relative_to(os.path.abspath(self.path))
+            except ValueError:
+                p = Path("..")
+        parts = p.parts
+        if not parts or any(part in ("", ".", "..") for part in parts) or p.as_posix() == WRITTEN_LIST:
+            raise UsageError(f"{os.fspath(name)!r} is not a file name inside {self.option} {os.fspath(self.path)!r}")
+        return p.as_posix()
+
+    def _folders(self, rel: str) -> None:
+        """Create the folders above ``rel``, each a real folder (no link, no plain file)."""
+        here = self.path
+        for part in Path(rel).parts[:-1]:
+            here = here / part
+            st = _lstat(here)
+            if st is None:
+                here.mkdir()
+            elif stat.S_ISLNK(st.st_mode):
+                raise UsageError(f"{os.fspath(here)!r} is a symbolic link; asrn writes only into real folders")
+            elif not stat.S_ISDIR(st.st_mode):
+                raise UsageError(f"{os.fspath(here)!r} is in the way: a folder is due there")
+
+    def owned(self, name: str | os.PathLike[str]) -> bool:
+        """Whether the file at ``name`` is one asrn wrote there and nobody changed since."""
+        rel = self._relative(name)
+        entry = self._written.get(rel)
+        path = self.path / rel
+        st = _lstat(path)
+        if entry is None or st is None or not stat.S_ISREG(st.st_mode):
+            return False
+        if entry.get("size") != st.st_size:
+            return False
+        return _sha256_file(path) == entry["sha256"]
+
+    def claim(self, *names: str | os.PathLike[str]) -> list[Path]:
+        """Check that asrn may write each of ``names`` (relative to the folder); return the paths.
+
+        Refuses, naming the file, a path held by something asrn did not write; one an earlier run
+        wrote unless ``force``. Creates the folders above each path.
+        """
+        out = []
+        for name in names:
+            rel = self._relative(name)
+            self._folders(rel)
+            path = self.path / rel
+            st = _lstat(path)
+            if st is not None and rel not in self._mine:
+                self._check_replace(rel, path, st)
+            out.append(path)
+        return out
+
+    def _check_replace(self, rel: str, path: Path, st: os.stat_result) -> None:
+        shown = os.fspath(path)
+        if stat.S_ISDIR(st.st_mode) or stat.S_ISLNK(st.st_mode) or not stat.S_ISREG(st.st_mode):
+            raise UsageError(f"{shown!r} is in the way: asrn did not write it and will not replace it")
+        if rel not in self._written:
+            raise UsageError(
+                f"{shown!r} exists and was not written by asrn; refusing to overwrite it (even with --force)"
+            )
+        if not self.owned(rel):
+            raise UsageError(f"{shown!r} was changed since asrn wrote it; refusing to overwrite it, even with --force")
+        if not self.force:
+            raise UsageError(f"{shown!r} exists from an earlier run; pass --force to replace it")
+
+    # -- writing -----------------------------------------------------------------------------
+
+    def record(self, *names: str | os.PathLike[str]) -> None:
+        """Add files this process has just written (at claimed paths) to the list, atomically."""
+        for name in names:
+            rel = self._relative(name)
+            path = self.path / rel
+            self._written[rel] = {"sha256": _sha256_file(path), "size": path.stat().st_size}
+            self._mine.add(rel)
+        self._save_list()
+
+    def _save_list(self) -> None:
+        data = {"format": WRITTEN_FORMAT, "version": WRITTEN_VERSION, "files": dict(sorted(self._written.items()))}
+        write_json_atomic(self.path / WRITTEN_LIST, data)
+
+    def write_bytes(self, name: str | os.PathLike[str], data: bytes) -> Path:
+        (path,) = self.claim(name)
+        write_bytes_atomic(path, data)
+        rel = self._relative(name)
+        self._written[rel] = {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
+        self._mine.add(rel)
+        self._save_list()
+        return path
+
+    def write_text(self, name: str | os.PathLike[str], text: str) -> Path:
+        return self.write_bytes(name, text.encode("utf-8"))
+
+    def write_json(
+        self, name: str | os.PathLike[str], data: Any, indent: int | None = 1, allow_nan: bool = True
+    ) -> Path:
+        return self.write_text(name, json.dumps(data, indent=indent, allow_nan=allow_nan) + "\n")
+
+    def write_csv(
+        self,
+        name: str | os.PathLike[str],
+        rows: Iterable[Mapping[str, Any]] | Iterable[Sequence[Any]],
+        fieldnames: Sequence[str],
+    ) -> Path:
+        return self.write_text(name, csv_string(rows, fieldnames))
+
+    def save_figure(self, fig: Any, name: str | os.PathLike[str], dpi: int | None = 120, close: bool = True) -> Path:
+        (path,) = self.claim(name)
+        save_figure(fig, path, dpi=dpi, close=close)
+        self.record(name)
+        return path
+
+    def remove(self, name: str | os.PathLike[str]) -> None:
+        """Delete a file asrn wrote (refused, naming it, for anything else); absent is fine."""
+        rel = self._relative(name)
+        path = self.path / rel
+        st = _lstat(path)
+        if st is None:
+            self._written.pop(rel, None)
+            return
+        if rel not in self._mine:
+            if rel not in self._written or not self.owned(rel):
+                raise UsageError(f"{os.fspath(path)!r} was not written by asrn; refusing to delete it")
+        path.unlink()
+        self._written.pop(rel, None)
+        self._mine.discard(rel)
+        self._save_list()
+
+    def own_tree(self, name: str | os.PathLike[str]) -> Path:
+        """A subfolder whose files one tool owns wholly (created if missing; must be a real folder)."""
+        rel = self._relative(name)
+        self._folders(rel + "/x")
+        return self.path / rel
+
+
 __all__ = [
+    "OutputDir",
     "UsageError",
     "atomic_write",
+    "clean_terminal",
+    "csv_string",
+    "csv_text",
+    "csv_untext",
     "read_json",
     "save_figure",
     "write_bytes_atomic",

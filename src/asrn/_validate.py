@@ -7,15 +7,26 @@ setting fails at construction time instead of surfacing later as a numpy traceba
 from __future__ import annotations
 
 import numbers
+import os
 from typing import Any
 
 import numpy as np
 
 
-def check_int(name: str, value: Any, minimum: int = 0) -> int:
-    """Return ``value`` as an ``int`` >= ``minimum``, or raise naming ``name``."""
+def check_int(name: str, value: Any, minimum: int = 0, strict: bool = False) -> int:
+    """Return ``value`` as an ``int`` >= ``minimum``, or raise naming ``name``.
+
+    A float with an integer value (``1e3``) is accepted and converted unless ``strict``: a
+    frozen dataclass that stores its fields as given must refuse it, or it would keep the float.
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        if isinstance(value, numbers.Real) and float(value).is_integer() and not isinstance(value, bool):
+        if (
+            not strict
+            and isinstance(value, numbers.Real)
+            and np.isfinite(float(value))
+            and float(value).is_integer()
+            and not isinstance(value, bool)
+        ):
             value = int(value)
         else:
             raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
@@ -59,3 +70,60 @@ def check_finite_array(name: str, value: Any) -> np.ndarray:
         bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
         raise ValueError(f"{name} must be finite, got {bad} non-finite value(s)")
     return arr
+
+
+SEED_LIMIT = 2**63
+"""Seeds are integers in ``[0, 2**63)``: what a signed 64-bit integer, a file name and every
+``SeedSequence`` take; deep experiments derive the 32-bit seed SB3 needs from it."""
+
+
+def check_seed(value: Any, name: str = "seed") -> int:
+    """Return ``value`` as a seed in ``[0, 2**63)``, or raise naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= int(value) < SEED_LIMIT:
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise ValueError(f"{name} must be an integer in [0, 2**63), got {shown}")
+    return int(value)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (``MemAvailable`` on Linux), or ``None``.
+
+    Elsewhere, physical memory from ``sysconf``; ``None`` when nothing can tell.
+    """
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes in binary units, e.g. ``14.6 TiB``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(n) < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} EiB"  # pragma: no cover
+
+
+def check_memory(needed: float, what: str, fraction: float = 0.9) -> None:
+    """Refuse a run that would need more than ``fraction`` of the available memory.
+
+    ``needed`` is an estimate in bytes made before allocating (array sizes times item sizes);
+    ``what`` names the run and the settings that make it that big. Raises :class:`ValueError`
+    saying how much is needed and how much there is, so that a run that cannot fit stops at once
+    instead of after a partial allocation or deep in swap.
+    """
+    available = available_memory()
+    if available is None:
+        return
+    if needed > fraction * available:
+        raise ValueError(
+            f"{what} needs about {format_bytes(needed)} of memory, but {format_bytes(available)} is available"
+        )
