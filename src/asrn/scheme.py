@@ -95,10 +95,32 @@ class ASRNFit:
         return {"edges": self.edges.tolist(), "S": self.S.tolist(), "N": self.N.tolist()}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> ASRNFit:
-        edges, S, N = (np.asarray(data[k], dtype=np.float64) for k in ("edges", "S", "N"))
-        if not (edges.shape == S.shape == N.shape) or edges.ndim == 0:
-            raise ValueError("fit arrays 'edges', 'S' and 'N' must have one and the same shape")
+    def from_dict(cls, data: dict[str, Any], ndim: int | None = 1) -> ASRNFit:
+        """The fit from :meth:`to_dict`'s plain data, checked field by field (``ValueError`` naming
+        the field): finite, ``S`` and ``N`` >= 0, edges ascending, ``ndim`` axes (1: one learner's
+        fit; ``None``: any number of leading axes)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"fit must be a mapping with 'edges', 'S' and 'N', got {type(data).__name__}")
+        arrays = {}
+        for key in ("edges", "S", "N"):
+            if key not in data:
+                raise ValueError(f"fit.{key}: missing")
+            try:
+                arrays[key] = check_finite_array(f"fit.{key}", data[key])
+            except (TypeError, ValueError) as err:
+                raise ValueError(
+                    str(err) if str(err).startswith("fit.") else f"fit.{key}: not an array of numbers"
+                ) from None
+        edges, S, N = arrays["edges"], arrays["S"], arrays["N"]
+        if not (edges.shape == S.shape == N.shape) or edges.ndim == 0 or edges.shape[-1] == 0:
+            raise ValueError("fit arrays 'edges', 'S' and 'N' must have one and the same non-empty shape")
+        if ndim is not None and edges.ndim != ndim:
+            raise ValueError(f"fit.edges: must have {ndim} axis (one fit), got shape {edges.shape}")
+        for key, arr in (("S", S), ("N", N)):
+            if np.any(arr < 0):
+                raise ValueError(f"fit.{key}: standard deviations must be >= 0")
+        if np.any(np.diff(edges, axis=-1) < 0):
+            raise ValueError("fit.edges: must be ascending")
         return cls(edges=edges, S=S, N=N)
 
 
@@ -136,11 +158,15 @@ def fit(v: Any, r: Any, n_bins: int = 10, binning: str = "quantile") -> ASRNFit:
         raise ValueError(
             f"calibration length K must be >= n_bins ({n_bins}) so that every bin gets a sample, got K = {K}"
         )
-    if binning == "quantile":
-        edges, S = _fit_quantile(v, r, n_bins)
-    else:
-        edges, S = _fit_uniform(v, r, n_bins)
-    return ASRNFit(edges=edges, S=S, N=_noise_from_std(S))
+    with np.errstate(over="ignore", invalid="ignore"):
+        if binning == "quantile":
+            edges, S = _fit_quantile(v, r, n_bins)
+        else:
+            edges, S = _fit_uniform(v, r, n_bins)
+        N = _noise_from_std(S)
+    if not (np.isfinite(S).all() and np.isfinite(N).all()):
+        raise ValueError("r (rewards): too large to fit, their variance overflows the float range")
+    return ASRNFit(edges=edges, S=S, N=N)
 
 
 def _fit_quantile(v: np.ndarray, r: np.ndarray, n_bins: int) -> tuple[np.ndarray, np.ndarray]:
@@ -171,6 +197,8 @@ def bin_index(v: Any, edges: Any) -> np.ndarray:
     """
     v = np.asarray(v, dtype=np.float64)
     edges = np.asarray(edges, dtype=np.float64)
+    if not np.isfinite(v).all():
+        raise ValueError("v (update magnitudes) must be finite, got NaN or infinity")
     if edges.ndim == 1:
         idx = np.searchsorted(edges, v, side="right") - 1
     else:
@@ -188,10 +216,23 @@ def noise_std(v: Any, fitted: ASRNFit) -> np.ndarray:
 
 def noised_rewards(r: Any, v: Any, fitted: ASRNFit, rng: np.random.Generator) -> np.ndarray:
     """Paper eq. 4: ``r' ~ Normal(r, N_b^2)`` with ``b`` the bin of ``v``."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, got {rng!r}")
     r = check_finite_array("r (rewards)", r)
     v = check_finite_array("v (update magnitudes)", v)
+    if np.any(v < 0):
+        raise ValueError("v (update magnitudes) must be >= 0")
     scale = noise_std(v, fitted)
-    return r + scale * rng.standard_normal(np.shape(scale))
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = r + scale * rng.standard_normal(np.shape(scale))
+    return _finite_noised(out)
+
+
+def _finite_noised(out: Any) -> Any:
+    # Rewards near the float range's end (1e308) plus noise overflow to infinity.
+    if not np.isfinite(out).all():
+        raise ValueError("noised rewards overflow the float range (rewards too large for the noise added)")
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -225,15 +266,20 @@ class ASRNConfig:
     adaptivity."""
 
     def __post_init__(self) -> None:
-        check_int("n_bins", self.n_bins, minimum=1)
-        check_int("calibration", self.calibration, minimum=self.n_bins)
-        check_int("wait", self.wait, minimum=0)
+        # strict: the frozen dataclass keeps what it is given, so 1e3 would stay a float.
+        check_int("n_bins", self.n_bins, minimum=1, strict=True)
+        check_int("calibration", self.calibration, minimum=self.n_bins, strict=True)
+        check_int("wait", self.wait, minimum=0, strict=True)
         check_choice("binning", self.binning, BINNINGS)
         check_choice("refit", self.refit, REFITS)
         if self.window is not None:
-            check_int("window", self.window, minimum=self.n_bins)
+            check_int("window", self.window, minimum=self.n_bins, strict=True)
         if self.refit_interval is not None:
-            check_int("refit_interval", self.refit_interval, minimum=1)
+            check_int("refit_interval", self.refit_interval, minimum=1, strict=True)
+        if self.refit == "frozen":
+            for name in ("window", "refit_interval"):
+                if getattr(self, name) is not None:
+                    raise ValueError(f"{name} applies to refit='window' only; refit is 'frozen'")
         if self.uniform_sigma is not None:
             check_real("uniform_sigma", self.uniform_sigma, low=0.0)
 
@@ -337,6 +383,7 @@ class ASRN:
         i = 0
         while i < len(r_arr):
             i = self._process_segment(v_arr, r_arr, out, i)
+        _finite_noised(out)
         return float(out[0]) if scalar else out
 
     def frozen_noise(self, v: Any) -> np.ndarray:
@@ -448,9 +495,37 @@ class ASRN:
             scheme.noise_var_sum = check_real("noise_var_sum", state.get("noise_var_sum", 0.0), low=0.0)
         except (KeyError, TypeError) as err:
             raise ValueError(f"ASRN state is incomplete or malformed: {err!r}") from err
-        if len(scheme._v) != len(scheme._r):
-            raise ValueError("ASRN state is malformed: calibration buffers differ in length")
+        scheme._check_state()
         return scheme
+
+    def _check_state(self) -> None:
+        """Refuse a restored state no run of the scheme could have reached, naming the field."""
+        cfg = self.config
+        if len(self._v) != len(self._r):
+            raise ValueError("ASRN state is malformed: calibration buffers differ in length")
+        check_finite_array("buffer_v", self._v)
+        check_finite_array("buffer_r", self._r)
+        if any(x < 0 for x in self._v):
+            raise ValueError("buffer_v: update magnitudes must be >= 0")
+        boundary = cfg.wait + cfg.calibration
+        if self._fit is None:
+            if self.seen > boundary:
+                raise ValueError(f"seen: {self.seen} rewards is past calibration ({boundary}) but the state has no fit")
+            expected = max(0, self.seen - cfg.wait)
+            if len(self._v) != expected:
+                raise ValueError(f"buffer_v: holds {len(self._v)} pairs, {expected} expected after {self.seen} rewards")
+            return
+        if self._fit.n_bins != cfg.n_bins:
+            raise ValueError(f"fit: has {self._fit.n_bins} bins, the config says n_bins={cfg.n_bins}")
+        if self.seen <= boundary:
+            raise ValueError(f"seen: {self.seen} rewards is not past calibration ({boundary}) but the state has a fit")
+        limit = 0 if cfg.refit == "frozen" else cfg.window_size + cfg.interval
+        if len(self._v) > limit:
+            raise ValueError(f"buffer_v: overfull, {len(self._v)} pairs where at most {limit} are kept")
+        if cfg.refit == "window" and self._since_fit > cfg.interval:
+            raise ValueError(f"since_fit: {self._since_fit} is past the refit interval ({cfg.interval})")
+        if self.noised > self.seen:
+            raise ValueError(f"noised: {self.noised} is more than the rewards seen ({self.seen})")
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the state as JSON, atomically (a crash never leaves half a file behind)."""
@@ -471,6 +546,8 @@ class ASRNBatch:
 
     def __init__(self, n: int, config: ASRNConfig, rng: np.random.Generator):
         self.n = check_int("n", n, minimum=1)
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator, got {rng!r}")
         if config.refit != "frozen":
             raise ValueError("ASRNBatch supports refit='frozen' only; use one ASRN per learner for 'window'")
         self.config = config
@@ -487,11 +564,17 @@ class ASRNBatch:
     def __call__(self, v: np.ndarray, r: np.ndarray) -> np.ndarray:
         """One step: ``v`` and ``r`` of shape ``(n,)``; returns the rewards to learn from."""
         cfg = self.config
+        v = check_finite_array("v (update magnitudes)", v)
+        r = check_finite_array("r (rewards)", r)
+        if v.shape != (self.n,) or r.shape != (self.n,):
+            raise ValueError(f"v and r must have shape ({self.n},), got {v.shape} and {r.shape}")
+        if np.any(v < 0):
+            raise ValueError("v (update magnitudes) must be >= 0")
         t = self.seen - cfg.wait
         self.seen += 1
         if self.fitted is not None:
             scale = noise_std(v, self.fitted)
-            return r + scale * self.rng.standard_normal(self.n)
+            return _finite_noised(r + scale * self.rng.standard_normal(self.n))
         if 0 <= t < cfg.calibration:
             self._v[t] = v
             self._r[t] = r

@@ -1,0 +1,88 @@
+"""Clean errors: a wrong call or a bad input is refused at once, by a message naming the field.
+
+At the command line: one line, exit status 2 for bad input and 1 for a run that failed, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from asrn.scheme import ASRN, ASRNBatch, ASRNConfig, ASRNFit, bin_index, fit, noised_rewards
+
+# --------------------------------------------------------------------------------------------
+# The scheme's API: each wrong call a ValueError at the call that is wrong
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"calibration": 1e3}, "calibration must be an integer"),
+        ({"n_bins": 10.0}, "n_bins must be an integer"),
+        ({"wait": 2.0}, "wait must be an integer"),
+        ({"window": 100}, "window applies to refit='window' only"),
+        ({"refit_interval": 5}, "refit_interval applies to refit='window' only"),
+        ({"refit": "window", "window": 100.0}, "window must be an integer"),
+    ],
+)
+def test_config_refuses_floats_for_ints_and_settings_that_would_be_ignored(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ASRNConfig(**kwargs)
+
+
+def _fit():
+    return fit([0.0, 0.1, 0.2, 0.3], [0.0, 1.0, 0.0, 5.0], n_bins=2)
+
+
+def test_noised_rewards_refuses_negative_v_and_a_missing_generator():
+    f = _fit()
+    with pytest.raises(ValueError, match=r"v \(update magnitudes\) must be >= 0"):
+        noised_rewards([1.0], [-0.5], f, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="rng must be a numpy.random.Generator"):
+        noised_rewards([1.0], [0.5], f, None)
+
+
+@pytest.mark.parametrize("v", [np.nan, np.inf, [0.1, np.nan]])
+def test_bin_index_refuses_nan_and_infinity(v):
+    with pytest.raises(ValueError, match="must be finite"):
+        bin_index(v, [0.0, 1.0])
+
+
+def _calibrated_batch(n: int = 3) -> ASRNBatch:
+    batch = ASRNBatch(n, ASRNConfig(calibration=4, n_bins=2), np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    while not batch.calibrated:
+        batch(np.abs(rng.standard_normal(n)), rng.standard_normal(n))
+    return batch
+
+
+@pytest.mark.parametrize(
+    ("v", "r", "match"),
+    [
+        ([np.nan, 0.1, 0.1], [0.0, 0.0, 0.0], "v .* must be finite"),
+        ([-1.0, 0.1, 0.1], [0.0, 0.0, 0.0], ">= 0"),
+        ([0.1, 0.1, 0.1], [np.nan, 0.0, 0.0], "r .* must be finite"),
+        ([0.1, 0.1], [0.0, 0.0], "must have shape"),
+    ],
+)
+def test_batch_refuses_bad_steps_after_calibration(v, r, match):
+    batch = _calibrated_batch()
+    with pytest.raises(ValueError, match=match):
+        batch(np.array(v), np.array(r))
+    with pytest.raises(ValueError, match="rng must be"):
+        ASRNBatch(3, ASRNConfig(calibration=4, n_bins=2), None)
+
+
+def test_rewards_near_the_float_limit_raise_instead_of_noising_to_nan():
+    # The fit: the variance of rewards near 1e308 overflows, which gave NaN noise levels.
+    with pytest.raises(ValueError, match="too large to fit"):
+        fit(np.linspace(0.0, 1.0, 10), [0.0, 1e308] * 5, n_bins=2)
+    scheme = ASRN(ASRNConfig(calibration=10, n_bins=2), rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="too large to fit"):
+        scheme(np.linspace(0.0, 1.0, 11), np.array([0.0, 1e308] * 5 + [0.0]))
+    # The noise: a fit of huge noise levels (restored from a file, say) on huge rewards.
+    huge = ASRNFit(edges=np.array([0.0, 0.5]), S=np.zeros(2), N=np.full(2, 1e308))
+    with pytest.raises(ValueError, match="overflow the float range"):
+        noised_rewards(np.full(50, 1.7e308), np.zeros(50), huge, np.random.default_rng(0))
