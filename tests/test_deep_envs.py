@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-import json
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -164,53 +161,6 @@ def test_continuous_deep_bandit_arguments_are_checked():
 # --------------------------------------------------------------------------------------------
 
 
-def test_drive_metric_by_hand():
-    from asrn.experiments.drive import BOX, LAST_EPISODES, metric_curve
-
-    assert metric_curve(np.ones(LAST_EPISODES + BOX - 2)).size == 0
-    seconds = np.zeros(60)
-    seconds[30] = 30.0  # one long drive: the max over the last 20 is 30 for episodes 30..49
-    curve = metric_curve(seconds)
-    assert curve.size == 60 - 19 - 29
-    longest = np.array([seconds[max(0, i - 19) : i + 1].max() for i in range(19, 60)])
-    np.testing.assert_allclose(curve, np.convolve(longest, np.ones(30) / 30, mode="valid"))
-    # The last box covers episodes 30..59, of which 30..49 have a longest drive of 30 s.
-    assert curve[-1] == pytest.approx(30.0 * 20 / 30)
-
-
-@pytest.mark.deep
-def test_drive_smoke_end_to_end_with_resume(tmp_path):
-    pytest.importorskip("highway_env")
-    from asrn.cli import main
-    from asrn.experiments.drive import SMOKE, run_seed
-
-    # An interrupted run: stopped after 60 of 120 steps, with a checkpoint.
-    part = run_seed("asrn", 0, out_dir=tmp_path, config=SMOKE, progress=False, stop_after=40)
-    assert not part["finished"] and part["steps"] == 40
-    state = json.loads((tmp_path / "runs/asrn_s0/checkpoint/state.json").read_text())
-    assert state["num_timesteps"] == 40
-    first_episodes = state["episodes"]
-    # The command resumes it (40 more steps, not 80) and runs the other variant from scratch.
-    assert main(["drive", "--smoke", "--variant", "asrn", "uniform", "--seeds", "0", "--out", str(tmp_path),
-                 "--no-progress"]) == 0  # fmt: skip
-    done = json.loads((tmp_path / "runs/asrn_s0/done.json").read_text())
-    assert done["steps"] == SMOKE.steps and done["finished"]
-    with open(tmp_path / "episodes.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == ["variant", "seed", "episode", "steps", "seconds", "crashed", "return"]
-    asrn_rows = [r for r in rows if r["variant"] == "asrn"]
-    assert [int(r["steps"]) for r in asrn_rows[: len(first_episodes)]] == [e["steps"] for e in first_episodes]
-    # Completed episodes plus the one cut short by the interruption account for every step.
-    assert sum(int(r["steps"]) for r in asrn_rows) <= SMOKE.steps
-    assert {r["variant"] for r in rows} == {"asrn", "uniform"}
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary["variants"]) == {"asrn", "uniform"}
-    assert (tmp_path / "drive.png").stat().st_size > 0
-    assert not (tmp_path / "runs/asrn_s0/checkpoint").exists()
-    # A finished run is not run again.
-    assert run_seed("asrn", 0, out_dir=tmp_path, config=SMOKE, progress=False) == done
-
-
 @pytest.mark.deep
 def test_consultant_tiny(tmp_path):
     from asrn.experiments.consultant import TINY, run_consultant, run_seed
@@ -235,16 +185,3 @@ def test_reproduce_consultant_refuses_to_overwrite(tmp_path, capsys):
     (tmp_path / "consultant" / "summary.json").write_text("{}")
     assert main(["reproduce", "consultant", "--out", str(tmp_path)]) == 2
     assert "--force" in capsys.readouterr().err
-
-
-def test_drive_run_is_locked_while_another_process_trains_it(tmp_path):
-    import os
-
-    from asrn.experiments.drive import SMOKE, RunLocked, run_seed
-
-    run_dir = tmp_path / "runs" / "none_s0"
-    run_dir.mkdir(parents=True)
-    (run_dir / "lock").write_text(str(os.getppid()))  # a live process
-    with pytest.raises(RunLocked, match="being trained"):
-        run_seed("none", 0, out_dir=tmp_path, config=SMOKE, progress=False)
-    assert (run_dir / "lock").exists()

@@ -28,14 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from asrn._validate import check_choice, check_int, check_real
+from asrn._validate import check_choice, check_int, check_real, check_seed
 from asrn.scheme import ASRNConfig
 
 VARIANTS = ("none", "uniform", "uniform-matched", "normalized", "asrn", "qrdqn")
 """Every reward treatment; an experiment offers a subset (the drive has no ``qrdqn``)."""
 NOISE_TIMINGS = ("replay", "store")
-SEED_LIMIT = 2**63
-"""User seeds are integers in ``[0, SEED_LIMIT)``."""
 _SB3_STREAM = 0x5EED
 _UNIFORM_STREAM = 0x0F0F
 
@@ -65,16 +63,16 @@ class DeepConfig:
     """Torch intra-op threads per run (runs are parallelised over processes, not threads)."""
 
     def __post_init__(self) -> None:
-        check_int("steps", self.steps, minimum=1)
+        check_int("steps", self.steps, minimum=1, strict=True)
         check_real("uniform_sigma", self.uniform_sigma, low=0.0)
         check_real("matched_sigma", self.matched_sigma, low=0.0)
-        check_int("n_bins", self.n_bins, minimum=1)
+        check_int("n_bins", self.n_bins, minimum=1, strict=True)
         if self.calibration != 0:
-            check_int("calibration", self.calibration, minimum=self.n_bins)
+            check_int("calibration", self.calibration, minimum=self.n_bins, strict=True)
         check_choice("noise_timing", self.noise_timing, NOISE_TIMINGS)
-        check_int("net_width", self.net_width, minimum=1)
-        check_int("net_depth", self.net_depth, minimum=0)
-        check_int("torch_threads", self.torch_threads, minimum=1)
+        check_int("net_width", self.net_width, minimum=1, strict=True)
+        check_int("net_depth", self.net_depth, minimum=0, strict=True)
+        check_int("torch_threads", self.torch_threads, minimum=1, strict=True)
 
     @property
     def net_arch(self) -> list[int]:
@@ -111,14 +109,6 @@ def asrn_config(variant: str, config: DeepConfig) -> ASRNConfig | None:
     if variant == "uniform-matched":
         return ASRNConfig(calibration=config.asrn_calibration, n_bins=config.n_bins, uniform_sigma=config.matched_sigma)
     return None
-
-
-def check_seed(seed: Any) -> int:
-    """A user seed: an integer in ``[0, 2^63)``."""
-    seed = check_int("seed", seed, minimum=0)
-    if seed >= SEED_LIMIT:
-        raise ValueError(f"seed must be an integer in [0, 2^63), got {seed}")
-    return seed
 
 
 def sb3_seed(seed: int | np.random.SeedSequence) -> int:
@@ -231,7 +221,6 @@ def make_model(
 
 __all__ = [
     "NOISE_TIMINGS",
-    "SEED_LIMIT",
     "VARIANTS",
     "DeepConfig",
     "asrn_config",

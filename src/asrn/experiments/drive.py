@@ -4,81 +4,97 @@ The paper trained the AutonomousDrivingCookbook's DQN in AirSim; neither runs he
 so the car drives in highway-env instead, with the DQN settings its documentation gives for
 ``highway-fast-v0``: net_arch [256, 256], learning rate 5e-4, buffer 15000, learning starts 200,
 batch 32, gamma 0.8, train_freq 1, gradient_steps 1, target update every 50 steps (other settings:
-SB3's defaults). Three variants, as in fig 7:
-
-- ``none``: plain DQN;
-- ``uniform``: every reward gets ``Normal(0, 0.1^2)`` noise (:class:`asrn.envs.wrappers.UniformRewardNoise`);
-- ``asrn``: :class:`asrn.learners.dqn.ASRNDQN`, calibrated on the first tenth of the learned
-  transitions by default.
+SB3's defaults). Variants (:mod:`asrn.experiments.deep`): ``none``, ``uniform`` (the paper's sigma
+0.1), ``asrn``, and the controls ``uniform-matched`` and ``normalized``.
 
 An episode ends with a crash or at the time limit ``duration`` (seconds; highway-fast takes one
-decision per second, so seconds = steps / policy_frequency). The default 100 s is far beyond the
-drives the paper reports (13-18 s), so a crash, not the limit, ends almost every episode.
+decision per second, so seconds = steps / policy_frequency).
 
-The paper's metric: for each episode index, the longest drive (seconds) among the last 20 episodes,
-box-filtered over 30 episodes ('valid' mode); per variant the mean and the range over seeds, and
-``summary.json`` with each variant's final value (mean over seeds, 95% bootstrap interval). The
-longest of 20 drives reaches the time limit as soon as one of them does, so ``summary.json`` and
-the figure's second panel add statistics that do not saturate: over each run's last 100 episodes
-the mean drive length, the fraction ended by a crash and the fraction that reached the limit.
+Two measures:
+
+- the paper's, on training episodes: for each episode index the longest drive (seconds) among the
+  last 20 episodes, box-filtered over 30 episodes ('valid' mode); its final value per run is
+  ``final_metric``;
+- greedy evaluation (the primary score, SPEC 7): every ``eval_every`` steps, ``eval_episodes``
+  episodes with exploration off on fixed evaluation seeds (derived from the run's seed only, so the
+  variants of one seed drive the same evaluation roads); a run's ``eval_mean_seconds`` is the mean
+  drive length over its last three evaluations.
+
+Per variant ``summary.json`` holds the interquartile mean over seeds of both with a bootstrap
+interval and, for ``asrn``, the probability of improvement over each other variant (rliable's
+definitions, :mod:`asrn.stats`).
 
 Layout of ``--out DIR``::
 
-    DIR/runs/<variant>_s<seed>/episodes.csv   one run's episodes
-    DIR/runs/<variant>_s<seed>/checkpoint/    model (+ ASRN state), replay buffer, RNG and log state
-    DIR/runs/<variant>_s<seed>/done.json      written when the run has finished
-    DIR/episodes.csv                          every run in DIR: variant, seed, episode, steps, seconds, crashed, return
-    DIR/drive.png, DIR/summary.json           the metric, redrawn from the CSV files alone
+    DIR/runs/<variant>_s<seed>/episodes.csv      one run's training episodes
+    DIR/runs/<variant>_s<seed>/evaluations.csv   its greedy evaluations
+    DIR/runs/<variant>_s<seed>/checkpoint/       model (SB3 zip, with the ASRN state as JSON inside),
+                                                 replay buffer (npz), state.json (RNG states, logs)
+    DIR/runs/<variant>_s<seed>/done.json         written when the run has finished
+    DIR/episodes.csv, DIR/evaluations.csv        every run in DIR
+    DIR/drive.png, DIR/drive-seeds.png, DIR/summary.json   redrawn from the CSV files alone
 
 A run that is interrupted resumes from its last checkpoint (the partial episode at the checkpoint is
 dropped, the environment is reseeded from the seed and the step count); a finished run is skipped.
+The model zip is SB3's own format, which (like ``torch.load``) must only be loaded from a trusted
+directory; everything else in a checkpoint is JSON or npz, read without unpickling, and every file
+name a checkpoint names must lie inside its own folder.
 """
 
 from __future__ import annotations
 
-import csv
 import os
 import random
+import re
 import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from asrn._validate import check_choice, check_int, check_real
-from asrn.experiments.variants import VARIANTS, asrn_config
-from asrn.reporting import save_figure
-from asrn.scheme import read_json, write_json_atomic
+from asrn._io import OutputDir, UsageError, read_json, write_csv_atomic, write_json_atomic
+from asrn._validate import check_choice, check_int, check_real, check_seed
+from asrn.experiments.deep import (
+    DeepConfig,
+    check_variant,
+    make_model,
+    noise_record,
+    set_vec_normalize_state,
+    vec_normalize_state,
+    wrap_env,
+    wrap_vec_env,
+)
 
 ENV_ID = "highway-fast-v0"
+DRIVE_VARIANTS = ("none", "uniform", "uniform-matched", "normalized", "asrn")
 EPISODE_FIELDS = ("variant", "seed", "episode", "steps", "seconds", "crashed", "return")
+EVAL_FIELDS = ("variant", "seed", "step", "episode", "seconds", "crashed", "return")
 LAST_EPISODES = 20
 """The metric's window: the longest drive among the last 20 episodes (paper fig 7)."""
 BOX = 30
 """The metric's box filter, in episodes (paper fig 7)."""
+LAST_EVALUATIONS = 3
+"""``eval_mean_seconds`` averages the episodes of a run's last three evaluations."""
+TAIL = 100
+"""Episodes at the end of a run over which the secondary statistics are taken."""
+_EVAL_STREAM = 0xE7A1
 
 
 @dataclass(frozen=True)
-class DriveConfig:
+class DriveConfig(DeepConfig):
     """One driving run's settings. DQN settings: highway-env's documented ``highway-fast-v0`` ones."""
 
-    steps: int = 20000
-    """Environment steps (decisions) of training."""
     duration: int = 100
-    """Episode time limit in seconds (highway-env ``duration``); long, so that crashes end episodes."""
-    sigma: float = 0.1
-    """Noise std of the ``uniform`` variant (the paper's 0.1)."""
-    calibration: int | None = None
-    """ASRN K in learned transitions; default a tenth of the run's (steps - learning_starts) * batch."""
-    n_bins: int = 10
-    """ASRN bins."""
-    noise_timing: str = "replay"
-    """ASRN noise timing (see :mod:`asrn.learners.dqn`)."""
+    """Episode time limit in seconds (highway-env ``duration``)."""
     checkpoint_every: int = 2000
     """Steps between checkpoints."""
-    net_arch: tuple[int, ...] = (256, 256)
+    eval_every: int = 5000
+    """Steps between greedy evaluations (0: none)."""
+    eval_episodes: int = 5
+    """Episodes per greedy evaluation."""
+    net_width: int = 256
     learning_rate: float = 5e-4
     buffer_size: int = 15000
     learning_starts: int = 200
@@ -87,39 +103,82 @@ class DriveConfig:
     train_freq: int = 1
     gradient_steps: int = 1
     target_update_interval: int = 50
-    torch_threads: int = 1
-    """Torch intra-op threads per run (runs are parallelised over processes, not threads)."""
 
     def __post_init__(self) -> None:
-        check_int("steps", self.steps, minimum=1)
-        check_int("duration", self.duration, minimum=1)
-        check_real("sigma", self.sigma, low=0.0)
-        check_int("n_bins", self.n_bins, minimum=1)
-        if self.calibration is not None:
-            check_int("calibration", self.calibration, minimum=self.n_bins)
-        check_choice("noise_timing", self.noise_timing, ("replay", "store"))
-        check_int("checkpoint_every", self.checkpoint_every, minimum=1)
+        super().__post_init__()
+        check_int("duration", self.duration, minimum=1, strict=True)
+        check_int("checkpoint_every", self.checkpoint_every, minimum=1, strict=True)
+        check_int("eval_every", self.eval_every, minimum=0, strict=True)
+        check_int("eval_episodes", self.eval_episodes, minimum=1, strict=True)
         for name in ("buffer_size", "batch_size", "train_freq", "gradient_steps", "target_update_interval"):
-            check_int(name, getattr(self, name), minimum=1)
-        check_int("learning_starts", self.learning_starts, minimum=0)
+            check_int(name, getattr(self, name), minimum=1, strict=True)
+        check_int("learning_starts", self.learning_starts, minimum=0, strict=True)
         check_real("learning_rate", self.learning_rate, low=0.0, low_open=True)
         check_real("gamma", self.gamma, low=0.0, high=1.0)
-        check_int("torch_threads", self.torch_threads, minimum=1)
-        if not self.net_arch or any(check_int("net_arch", n, minimum=1) != n for n in self.net_arch):
-            raise ValueError(f"net_arch must be a non-empty tuple of positive integers, got {self.net_arch!r}")
+        if self.net_depth < 1:
+            raise ValueError(f"net_depth must be an integer >= 1, got {self.net_depth}")
 
-    @property
-    def asrn_calibration(self) -> int:
-        if self.calibration is not None:
-            return self.calibration
-        learned = max(self.steps - self.learning_starts, 0) * self.gradient_steps // self.train_freq * self.batch_size
-        return max(learned // 10, self.n_bins)
+    def learned_transitions(self) -> int:
+        """Replayed samples over the run: ``batch_size`` per gradient step."""
+        updates = max(self.steps - self.learning_starts, 0) * self.gradient_steps // self.train_freq
+        return updates * self.batch_size
+
+    def dqn_kwargs(self) -> dict[str, Any]:
+        """SB3 DQN's own hyper-parameters."""
+        names = ("learning_rate", "buffer_size", "learning_starts", "batch_size", "gamma", "train_freq")
+        kwargs = {n: getattr(self, n) for n in names}
+        kwargs.update(gradient_steps=self.gradient_steps, target_update_interval=self.target_update_interval)
+        return kwargs
 
 
 SMOKE = DriveConfig(
-    steps=80, duration=20, learning_starts=20, buffer_size=500, batch_size=8, checkpoint_every=40, net_arch=(16,)
+    steps=80,
+    duration=20,
+    learning_starts=20,
+    buffer_size=500,
+    batch_size=8,
+    checkpoint_every=40,
+    eval_every=40,
+    eval_episodes=1,
+    net_width=16,
+    net_depth=1,
 )
-"""A tiny run for the tests: seconds, not hours."""
+"""A seconds-long run of the same code path (``--smoke``)."""
+
+
+# --------------------------------------------------------------------------------------------
+# Environments
+# --------------------------------------------------------------------------------------------
+
+
+def make_env(variant: str, seed: int, config: DriveConfig):
+    """highway-fast with the time limit ``duration``, Monitor-wrapped (raw returns), variant wrapper outside."""
+    import gymnasium as gym
+    import highway_env  # noqa: F401  (registers the environments)
+    from stable_baselines3.common.monitor import Monitor
+
+    env = gym.make(ENV_ID, config={"duration": config.duration})
+    return wrap_env(Monitor(env), variant, config, seed)
+
+
+def evaluation_seeds(seed: int, episodes: int) -> list[int]:
+    """The fixed evaluation seeds of a run: they depend on the run's seed only, not its variant."""
+    return [int(s) for s in np.random.SeedSequence([check_seed(seed), _EVAL_STREAM]).generate_state(episodes)]
+
+
+def evaluate(model: Any, env: Any, seeds: list[int], policy_frequency: float) -> list[dict[str, Any]]:
+    """One greedy evaluation: an episode per seed, exploration off; seconds, crash and raw return."""
+    out = []
+    for k, s in enumerate(seeds):
+        obs, _ = env.reset(seed=s)
+        steps, ret, done, crashed = 0, 0.0, False, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(int(action))
+            steps, ret, done = steps + 1, ret + float(reward), terminated or truncated
+            crashed = bool(info.get("crashed", False)) and not truncated
+        out.append({"episode": k, "seconds": steps / policy_frequency, "crashed": int(crashed), "return": ret})
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -127,29 +186,9 @@ SMOKE = DriveConfig(
 # --------------------------------------------------------------------------------------------
 
 
-def make_env(variant: str, seed: int, config: DriveConfig):
-    """highway-fast with a long time limit, Monitor-wrapped (raw returns), uniform noise outside."""
-    import gymnasium as gym
-    import highway_env  # noqa: F401  (registers the environments)
-    from stable_baselines3.common.monitor import Monitor
-
-    from asrn.envs.wrappers import UniformRewardNoise
-
-    env = gym.make(ENV_ID, config={"duration": config.duration})
-    env = Monitor(env)
-    if variant == "uniform":
-        env = UniformRewardNoise(env, sigma=config.sigma, seed=seed)
-    return env
-
-
-def _policy_frequency(env) -> float:
-    return float(env.unwrapped.config["policy_frequency"])
-
-
 def run_seed(
     variant: str,
     seed: int,
-    steps: int | None = None,
     out_dir: str | os.PathLike[str] = "runs/drive",
     config: DriveConfig | None = None,
     progress: bool = True,
@@ -158,9 +197,8 @@ def run_seed(
     """Train one run (resuming from its checkpoint), write its episodes; return its scalar results.
 
     Args:
-        variant: ``"none"``, ``"uniform"`` or ``"asrn"``.
-        seed: the run's seed (model, environment, noise).
-        steps: overrides ``config.steps``.
+        variant: one of :data:`DRIVE_VARIANTS`.
+        seed: the run's seed, an integer in ``[0, 2^63)`` (model, environment, noise, evaluation).
         out_dir: the experiment directory (the run lives in ``out_dir/runs/<variant>_s<seed>``).
         config: the run's settings (default :class:`DriveConfig`).
         progress: show a tqdm bar.
@@ -168,13 +206,14 @@ def run_seed(
             for tests of resuming.
 
     Returns:
-        ``{"variant", "seed", "steps", "episodes", "final_metric", "crash_fraction", "seconds"}``.
+        ``{"variant", "seed", "steps", "episodes", "final_metric", "eval_mean_seconds",
+        "crash_fraction", "asrn_noised", "asrn_noise_var_sum", "asrn_noise_rms", "seconds",
+        "finished", "config"}``.
     """
-    check_choice("variant", variant, VARIANTS)
-    seed = check_int("seed", seed, minimum=0)
     config = config if config is not None else DriveConfig()
-    if steps is not None:
-        config = DriveConfig(**{**asdict(config), "steps": check_int("steps", steps, minimum=1)})
+    check_choice("variant", variant, DRIVE_VARIANTS)
+    check_variant(variant, config)
+    seed = check_seed(seed)
     run_dir = Path(out_dir) / "runs" / f"{variant}_s{seed}"
     done_file = run_dir / "done.json"
     if done_file.exists():
@@ -185,23 +224,10 @@ def run_seed(
             return read_json(done_file, what="run summary")
         trainer = _Trainer(variant, seed, config, run_dir)
         finished = trainer.train(progress=progress, stop_after=stop_after)
-    seconds = trainer.wall_seconds()
-    episodes = trainer.episodes
-    _write_run_csv(run_dir / "episodes.csv", episodes)
-    result = {
-        "variant": variant,
-        "seed": seed,
-        "steps": trainer.num_timesteps,
-        "episodes": len(episodes),
-        "final_metric": _final_metric([e["seconds"] for e in episodes]),
-        "crash_fraction": float(np.mean([e["crashed"] for e in episodes])) if episodes else float("nan"),
-        "seconds": seconds,
-        "finished": finished,
-        "config": asdict(config),
-    }
-    if finished:
-        write_json_atomic(done_file, result)
-        shutil.rmtree(run_dir / "checkpoint", ignore_errors=True)
+        result = trainer.result(finished)
+        if finished:
+            write_json_atomic(done_file, result)
+            shutil.rmtree(run_dir / "checkpoint", ignore_errors=True)
     return result
 
 
@@ -253,16 +279,32 @@ def _alive(pid: int) -> bool:
     return True
 
 
+_CHECKPOINT_NAME = re.compile(r"(model|replay)-\d{9}\.(zip|npz)")
+
+
+def _checkpoint_file(ckpt_dir: Path, name: Any, kind: str) -> Path:
+    """A file named by ``state.json``: a plain name of the expected form, inside ``ckpt_dir``."""
+    suffix = {"model": "zip", "replay": "npz"}[kind]
+    if not isinstance(name, str) or not _CHECKPOINT_NAME.fullmatch(name) or not name.startswith(kind):
+        raise ValueError(f"checkpoint state names an unexpected {kind} file {name!r} (expected {kind}-<step>.{suffix})")
+    path = ckpt_dir / name
+    if path.is_symlink() or not path.is_file():
+        raise ValueError(f"checkpoint {kind} file {os.fspath(path)!r} is missing or not a plain file")
+    return path
+
+
 class _Trainer:
-    """Builds or restores the model of one run and trains it with checkpoints."""
+    """Builds or restores the model of one run and trains it with checkpoints and evaluations."""
 
     def __init__(self, variant: str, seed: int, config: DriveConfig, run_dir: Path):
         self.variant, self.seed, self.config, self.run_dir = variant, seed, config, run_dir
         self.ckpt_dir = run_dir / "checkpoint"
         self.episodes: list[dict[str, Any]] = []
+        self.evaluations: list[dict[str, Any]] = []
         self.previous_seconds = 0.0
         """Wall time spent by earlier processes on this run (from the checkpoint)."""
         self.num_timesteps = 0
+        self.model: Any = None
         self._start = time.perf_counter()
 
     def wall_seconds(self) -> float:
@@ -276,52 +318,41 @@ class _Trainer:
 
         th.set_num_threads(self.config.torch_threads)
         cfg = self.config
-        env = DummyVecEnv([lambda: make_env(self.variant, self.seed, cfg)])
-        self.policy_frequency = _policy_frequency(env.envs[0])
-        asrn = asrn_config(self.variant, cfg.asrn_calibration, cfg.n_bins)
+        venv = wrap_vec_env(DummyVecEnv([lambda: make_env(self.variant, self.seed, cfg)]), self.variant, cfg.gamma)
+        self.policy_frequency = float(venv.envs[0].unwrapped.config["policy_frequency"])
+        self.eval_env = make_env("none", self.seed, cfg)
         state_file = self.ckpt_dir / "state.json"
         if state_file.exists():
-            state = read_json(state_file, what="checkpoint state")
-            model = ASRNDQN.load(self.ckpt_dir / state["model"], env=env, device="cpu")
-            model.load_replay_buffer(self.ckpt_dir / state["replay"])
-            self.episodes = list(state["episodes"])
-            self.previous_seconds = float(state["seconds"])
-            _set_global_rng_state(state["rng"])
-            # The episode in progress at the checkpoint is lost; start a fresh one, seeded from the step count.
-            env.seed(int(np.random.SeedSequence([self.seed, model.num_timesteps]).generate_state(1)[0]))
-            return model
-        return ASRNDQN(
-            "MlpPolicy",
-            env,
-            asrn=asrn,
-            noise_timing=cfg.noise_timing,
-            policy_kwargs={"net_arch": list(cfg.net_arch)},
-            learning_rate=cfg.learning_rate,
-            buffer_size=cfg.buffer_size,
-            learning_starts=cfg.learning_starts,
-            batch_size=cfg.batch_size,
-            gamma=cfg.gamma,
-            train_freq=cfg.train_freq,
-            gradient_steps=cfg.gradient_steps,
-            target_update_interval=cfg.target_update_interval,
-            seed=self.seed,
-            device="cpu",
-            verbose=0,
+            return self._restore(read_json(state_file, what="checkpoint state"), venv, ASRNDQN)
+        return make_model(
+            ASRNDQN, self.variant, venv, cfg, self.seed, noise_timing=cfg.noise_timing, **cfg.dqn_kwargs()
         )
 
+    def _restore(self, state: dict[str, Any], venv: Any, algo: type):
+        if not isinstance(state, dict):
+            raise ValueError(f"checkpoint state in {os.fspath(self.ckpt_dir)!r} is not an object")
+        model = algo.load(_checkpoint_file(self.ckpt_dir, state.get("model"), "model"), env=venv, device="cpu")
+        load_replay_npz(model.replay_buffer, _checkpoint_file(self.ckpt_dir, state.get("replay"), "replay"))
+        set_vec_normalize_state(model.get_vec_normalize_env(), state.get("vec_normalize"))
+        self.episodes = list(state["episodes"])
+        self.evaluations = list(state.get("evaluations", []))
+        self.previous_seconds = float(state["seconds"])
+        _set_global_rng_state(state["rng"])
+        # The episode in progress at the checkpoint is lost; start a fresh one, seeded from the step count.
+        venv.seed(int(np.random.SeedSequence([self.seed, model.num_timesteps]).generate_state(1)[0]))
+        return model
+
     def train(self, progress: bool, stop_after: int | None) -> bool:
-        from stable_baselines3.common.callbacks import BaseCallback
         from tqdm.auto import tqdm
 
         self._start = time.perf_counter()
-        model = self._build()
-        trainer = self
-        target = self.config.steps if stop_after is None else min(stop_after, self.config.steps)
-        remaining = target - model.num_timesteps
+        model = self.model = self._build()
+        self.target = self.config.steps if stop_after is None else min(stop_after, self.config.steps)
+        remaining = self.target - model.num_timesteps
         self.num_timesteps = model.num_timesteps
         if remaining <= 0:
             return model.num_timesteps >= self.config.steps
-        bar = tqdm(
+        self.bar = tqdm(
             total=self.config.steps,
             initial=model.num_timesteps,
             desc=f"drive {self.variant} seed {self.seed}",
@@ -329,27 +360,33 @@ class _Trainer:
             mininterval=5.0,
             unit="step",
         )
-
-        class _Log(BaseCallback):
-            def _on_step(self) -> bool:
-                for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
-                    if done and "episode" in info:
-                        trainer._record(info)
-                bar.update(self.model.n_envs)
-                n = self.model.num_timesteps
-                if n % trainer.config.checkpoint_every == 0 and n < target:
-                    trainer._checkpoint(self.model)
-                return True
-
         # learn() counts the steps already done toward its schedules, so a resumed run keeps the
         # exploration schedule of an uninterrupted one.
-        model.learn(remaining, callback=_Log(), reset_num_timesteps=model.num_timesteps == 0)
-        bar.close()
+        model.learn(remaining, callback=_drive_callback(self), reset_num_timesteps=model.num_timesteps == 0)
+        self.bar.close()
         self.num_timesteps = model.num_timesteps
         finished = model.num_timesteps >= self.config.steps
         if not finished:
-            self._checkpoint(model)
+            self.checkpoint()
         return finished
+
+    def on_step(self, dones: Any, infos: Any, num_timesteps: int, n_envs: int) -> None:
+        """After every environment step: record finished episodes, evaluate, checkpoint."""
+        for done, info in zip(dones, infos, strict=True):
+            if done and "episode" in info:
+                self._record(info)
+        self.bar.update(n_envs)
+        every = self.config.eval_every
+        if every and num_timesteps % every == 0:
+            self._evaluate(num_timesteps)
+        if num_timesteps % self.config.checkpoint_every == 0 and num_timesteps < self.target:
+            self.checkpoint()
+
+    def _evaluate(self, step: int) -> None:
+        seeds = evaluation_seeds(self.seed, self.config.eval_episodes)
+        for row in evaluate(self.model, self.eval_env, seeds, self.policy_frequency):
+            self.evaluations.append({"variant": self.variant, "seed": self.seed, "step": step, **row})
+        write_csv_atomic(self.run_dir / "evaluations.csv", self.evaluations, EVAL_FIELDS)
 
     def _record(self, info: dict[str, Any]) -> None:
         length = int(info["episode"]["l"])
@@ -366,25 +403,103 @@ class _Trainer:
             }
         )
 
-    def _checkpoint(self, model) -> None:
+    def checkpoint(self) -> None:
         """Write model, buffer and state; ``state.json`` is written last, so it always names a whole set."""
+        model = self.model
         self.ckpt_dir.mkdir(parents=True, exist_ok=True)
         tag = f"{model.num_timesteps:09d}"
         model.save(self.ckpt_dir / f"model-{tag}.zip")
-        model.save_replay_buffer(self.ckpt_dir / f"replay-{tag}.pkl")
+        save_replay_npz(model.replay_buffer, self.ckpt_dir / f"replay-{tag}.npz")
         state = {
             "model": f"model-{tag}.zip",
-            "replay": f"replay-{tag}.pkl",
+            "replay": f"replay-{tag}.npz",
             "num_timesteps": model.num_timesteps,
             "episodes": self.episodes,
+            "evaluations": self.evaluations,
             "seconds": self.wall_seconds(),
             "rng": _global_rng_state(),
+            "vec_normalize": vec_normalize_state(model.get_vec_normalize_env()),
         }
         write_json_atomic(self.ckpt_dir / "state.json", state)
         for old in self.ckpt_dir.iterdir():
             if old.name not in (state["model"], state["replay"], "state.json"):
                 old.unlink()
-        _write_run_csv(self.run_dir / "episodes.csv", self.episodes)
+        self._write_csvs()
+
+    def _write_csvs(self) -> None:
+        write_csv_atomic(self.run_dir / "episodes.csv", self.episodes, EPISODE_FIELDS)
+        write_csv_atomic(self.run_dir / "evaluations.csv", self.evaluations, EVAL_FIELDS)
+
+    def result(self, finished: bool) -> dict[str, Any]:
+        """The run's scalar results (also written as ``done.json`` when it has finished)."""
+        self._write_csvs()
+        episodes = self.episodes
+        return {
+            "variant": self.variant,
+            "seed": self.seed,
+            "steps": self.num_timesteps,
+            "episodes": len(episodes),
+            "final_metric": _final_metric([e["seconds"] for e in episodes]),
+            "eval_mean_seconds": eval_mean_seconds(self.evaluations),
+            "crash_fraction": float(np.mean([e["crashed"] for e in episodes])) if episodes else float("nan"),
+            **noise_record(self.model),
+            "seconds": self.wall_seconds(),
+            "finished": finished,
+            "config": asdict(self.config),
+        }
+
+
+def _drive_callback(trainer: _Trainer):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class DriveCallback(BaseCallback):
+        """Hands every step to the trainer (episodes, evaluations, checkpoints)."""
+
+        def _on_step(self) -> bool:
+            trainer.on_step(self.locals["dones"], self.locals["infos"], self.model.num_timesteps, self.model.n_envs)
+            return True
+
+    return DriveCallback()
+
+
+# --------------------------------------------------------------------------------------------
+# Checkpoint data: plain arrays and JSON, never unpickled
+# --------------------------------------------------------------------------------------------
+
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def save_replay_npz(buffer: Any, path: Path) -> None:
+    """An SB3 ``ReplayBuffer`` as plain arrays (npz), written atomically."""
+    from asrn._io import atomic_write
+
+    arrays = {k: getattr(buffer, k) for k in _BUFFER_ARRAYS if getattr(buffer, k, None) is not None}
+    arrays["pos"] = np.array(buffer.pos, dtype=np.int64)
+    arrays["full"] = np.array(buffer.full, dtype=np.bool_)
+    with atomic_write(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def load_replay_npz(buffer: Any, path: Path) -> None:
+    """Fill ``buffer`` from :func:`save_replay_npz`'s file, checking every array's shape and dtype."""
+    with np.load(path, allow_pickle=False) as data:
+        for k in _BUFFER_ARRAYS:
+            mine = getattr(buffer, k, None)
+            if mine is None:
+                continue
+            if k not in data.files:
+                raise ValueError(f"replay buffer file {os.fspath(path)!r} lacks {k!r}")
+            arr = data[k]
+            if arr.shape != mine.shape or arr.dtype != mine.dtype:
+                raise ValueError(
+                    f"replay buffer file {os.fspath(path)!r}: {k} has shape {arr.shape} {arr.dtype}, "
+                    f"expected {mine.shape} {mine.dtype}"
+                )
+            setattr(buffer, k, arr.copy())
+        buffer.pos = check_int("pos", int(data["pos"]), minimum=0)
+        if buffer.pos >= buffer.buffer_size:
+            raise ValueError(f"replay buffer file {os.fspath(path)!r}: pos {buffer.pos} out of range")
+        buffer.full = bool(data["full"])
 
 
 def _global_rng_state() -> dict[str, Any]:
@@ -411,17 +526,8 @@ def _set_global_rng_state(state: dict[str, Any]) -> None:
     th.set_rng_state(th.tensor(state["torch"], dtype=th.uint8))
 
 
-def _write_run_csv(path: Path, episodes: list[dict[str, Any]]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=EPISODE_FIELDS)
-        writer.writeheader()
-        writer.writerows(episodes)
-    os.replace(tmp, path)
-
-
 # --------------------------------------------------------------------------------------------
-# Analysis: reads only the CSV files
+# Measures
 # --------------------------------------------------------------------------------------------
 
 
@@ -444,25 +550,6 @@ def _final_metric(seconds: list[float]) -> float:
     return float(curve[-1]) if curve.size else float("nan")
 
 
-def read_episodes(out_dir: str | os.PathLike[str]) -> dict[tuple[str, int], list[dict[str, Any]]]:
-    """Every run's episodes under ``out_dir/runs``, keyed by (variant, seed)."""
-    runs: dict[tuple[str, int], list[dict[str, Any]]] = {}
-    for path in sorted((Path(out_dir) / "runs").glob("*_s*/episodes.csv")):
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
-        for row in rows:
-            row["seed"], row["episode"], row["steps"] = int(row["seed"]), int(row["episode"]), int(row["steps"])
-            row["seconds"], row["return"] = float(row["seconds"]), float(row["return"])
-            row["crashed"] = int(row["crashed"])
-        if rows:
-            runs[(rows[0]["variant"], rows[0]["seed"])] = rows
-    return runs
-
-
-TAIL = 100
-"""Episodes at the end of a run over which the secondary statistics are taken."""
-
-
 def mean_curve(seconds: Any) -> np.ndarray:
     """Episode length (seconds) box-filtered over 30 episodes: a companion of :func:`metric_curve`
     that, unlike the longest drive, does not sit at the time limit once a single episode reaches it."""
@@ -472,100 +559,11 @@ def mean_curve(seconds: Any) -> np.ndarray:
     return np.convolve(x, np.ones(BOX) / BOX, mode="valid")
 
 
-def write_report(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """Gather the runs in ``out_dir`` into ``episodes.csv``, ``summary.json`` and ``drive.png``.
-
-    Besides the paper's metric, each run's last ``TAIL`` episodes give its mean drive length, the
-    fraction ended by a crash and the fraction that reached the time limit (where the longest
-    drive saturates). Only finished runs enter the estimates and the figure: a run cut short has
-    fewer episodes of a less trained agent, so its last values are not comparable.
-    """
-    from asrn.stats import bootstrap_ci
-
-    out_dir = Path(out_dir)
-    runs = read_episodes(out_dir)
-    if not runs:
-        raise ValueError(f"no runs found under {os.fspath(out_dir / 'runs')!r}")
-    all_rows = [row for key in sorted(runs) for row in runs[key]]
-    _write_run_csv(out_dir / "episodes.csv", all_rows)
-    summary: dict[str, Any] = {
-        "metric": f"longest drive (s) in the last {LAST_EPISODES} episodes, box filter {BOX}, final value",
-        "env": ENV_ID,
-        "estimate": "mean over the finished runs, 95% percentile bootstrap over seeds",
-        "tail_episodes": TAIL,
-        "variants": {},
-    }
-    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for (variant, seed), rows in sorted(runs.items()):
-        done_file = out_dir / "runs" / f"{variant}_s{seed}" / "done.json"
-        done = read_json(done_file, what="run summary") if done_file.exists() else None
-        seconds = np.array([r["seconds"] for r in rows])
-        crashed = np.array([r["crashed"] for r in rows], dtype=bool)
-        curve = metric_curve(seconds)
-        duration = float(done["config"]["duration"]) if done else float("nan")
-        entry = summary["variants"].setdefault(variant, {"seeds": {}})
-        entry["seeds"][str(seed)] = {
-            "finished": done is not None,
-            "steps": int(done["steps"]) if done else int(seconds.sum()),
-            "episodes": len(rows),
-            "duration_limit_s": duration,
-            "final_metric": float(curve[-1]) if curve.size else None,
-            "tail_mean_seconds": float(seconds[-TAIL:].mean()),
-            "tail_crash_fraction": float(crashed[-TAIL:].mean()),
-            "tail_time_limit_fraction": float((~crashed[-TAIL:]).mean()),
-            "wall_seconds": float(done["seconds"]) if done else None,
-        }
-        if curve.size and done is not None:
-            curves.setdefault(variant, []).append((curve, mean_curve(seconds)))
-    for entry in summary["variants"].values():
-        finished = [s for s in entry["seeds"].values() if s["finished"] and s["final_metric"] is not None]
-        entry["n_seeds"] = len(finished)
-        for key in ("final_metric", "tail_mean_seconds", "tail_crash_fraction", "tail_time_limit_fraction"):
-            if finished:
-                values = np.array([s[key] for s in finished])
-                entry[key] = bootstrap_ci(values, np.mean, seed=0).to_dict()
-    write_json_atomic(out_dir / "summary.json", summary)
-    _plot(curves, out_dir / "drive.png")
-    return summary
-
-
-def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    colours = {"none": "tab:blue", "uniform": "tab:green", "asrn": "tab:red"}
-    for k, (ax, offset, ylabel) in enumerate(
-        (
-            (axes[0], LAST_EPISODES + BOX - 1, f"longest drive in last {LAST_EPISODES} episodes (s), box {BOX}"),
-            (axes[1], BOX, f"drive length (s), box {BOX}"),
-        )
-    ):
-        for variant in VARIANTS:
-            if variant not in curves:
-                continue
-            series = [c[k] for c in curves[variant]]
-            n = min(len(c) for c in series)
-            stack = np.stack([c[:n] for c in series])
-            x = np.arange(n) + offset
-            label = f"{variant} ({len(stack)} seed{'s' if len(stack) > 1 else ''})"
-            ax.plot(x, stack.mean(axis=0), color=colours[variant], label=label)
-            if len(stack) > 1:
-                ax.fill_between(x, stack.min(axis=0), stack.max(axis=0), color=colours[variant], alpha=0.2)
-        ax.set_xlabel("episode")
-        ax.set_ylabel(ylabel)
-        if ax.lines:
-            ax.legend()
-        else:
-            msg = f"no finished run with {LAST_EPISODES + BOX - 1} episodes yet"
-            ax.text(0.5, 0.5, msg, ha="center", transform=ax.transAxes)
-    axes[0].set_title("the paper's fig 7 metric (mean over seeds, band min..max)", fontsize=10)
-    axes[1].set_title("mean drive length (mean over seeds, band min..max)", fontsize=10)
-    fig.suptitle(f"DQN on {ENV_ID}", fontsize=11)
-    fig.tight_layout()
-    save_figure(fig, path)
+def eval_mean_seconds(evaluations: list[dict[str, Any]]) -> float:
+    """Mean greedy drive length over the episodes of the last :data:`LAST_EVALUATIONS` evaluations."""
+    steps = sorted({int(e["step"]) for e in evaluations})[-LAST_EVALUATIONS:]
+    chosen = [float(e["seconds"]) for e in evaluations if int(e["step"]) in steps]
+    return float(np.mean(chosen)) if chosen else float("nan")
 
 
 # --------------------------------------------------------------------------------------------
@@ -575,54 +573,137 @@ def _plot(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: Path) ->
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "drive", help="the driving experiment (fig 7) on highway-fast-v0: none, uniform or asrn (needs asrn[deep])"
+        "drive", help="the driving experiment (fig 7) on highway-fast-v0, with its controls (needs asrn[deep])"
     )
-    p.add_argument("--variant", choices=VARIANTS, nargs="+", default=["asrn"], help="variant(s) to run")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds to run (default 0)")
+    p.add_argument("--variant", choices=DRIVE_VARIANTS, nargs="+", default=["asrn"], help="variant(s) to run")
+    p.add_argument("--seeds", type=int, default=1, help="how many seeds to run (default 1)")
+    p.add_argument("--seed-start", type=int, default=0, help="the first seed (default 0): seeds S .. S+N-1")
     p.add_argument("--steps", type=int, default=None, help=f"training steps per run (default {DriveConfig.steps})")
     p.add_argument("--duration", type=int, default=None, help="episode time limit, seconds (default 100)")
     p.add_argument("--noise-timing", choices=("replay", "store"), default="replay", help="ASRN noise timing")
+    p.add_argument("--matched-sigma", type=float, default=None, help="sigma of uniform-matched (from asrn runs)")
     p.add_argument("--out", required=True, help="experiment directory (runs resume from checkpoints in it)")
-    p.add_argument("--smoke", action="store_true", help="a tiny run (seconds), for tests")
-    p.add_argument("--report-only", action="store_true", help="only redraw episodes.csv, summary.json, drive.png")
+    p.add_argument("--smoke", action="store_true", help="a seconds-long run of the same code path")
+    p.add_argument("--report-only", action="store_true", help="only redraw the CSVs, summary.json and figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
 
-def _main(args) -> int:
+def _config_from_args(args) -> DriveConfig:
     base = SMOKE if args.smoke else DriveConfig()
     overrides: dict[str, Any] = {"noise_timing": args.noise_timing}
-    if args.steps is not None:
-        overrides["steps"] = args.steps
-    if args.duration is not None:
-        overrides["duration"] = args.duration
-    config = DriveConfig(**{**asdict(base), **overrides})
+    for name in ("steps", "duration", "matched_sigma"):
+        if getattr(args, name) is not None:
+            overrides[name] = getattr(args, name)
+    return replace(base, **overrides)
+
+
+def _main(args) -> int:
+    from asrn.experiments.drive_report import print_summary, write_report
+
+    _require_deep()
+    check_int("--seeds", args.seeds, minimum=1)
+    seeds = [check_seed(args.seed_start + k, "--seed-start + k") for k in range(args.seeds)]
+    config = _config_from_args(args)
+    out = OutputDir(args.out, force=True)
+    out.own_tree("runs")
     if not args.report_only:
         for variant in args.variant:
-            for seed in args.seeds:
-                try:
-                    res = run_seed(variant, seed, out_dir=args.out, config=config, progress=not args.no_progress)
-                except RunLocked as err:
-                    print(f"{variant} seed {seed}: skipped, {err}")
-                    continue
-                print(
-                    f"{variant} seed {seed}: {res['episodes']} episodes in {res['steps']} steps, "
-                    f"final metric {res['final_metric']:.2f} s, crashes {res['crash_fraction']:.2f} "
-                    f"({res['seconds']:.0f} s)"
-                )
-    summary = write_report(args.out)
-    for variant, entry in summary["variants"].items():
-        est = entry.get("final_metric")
-        if est is None:
-            print(f"{variant}: no finished run with enough episodes for the metric")
-        else:
-            tail = entry["tail_mean_seconds"]
-            crash = entry["tail_crash_fraction"]
-            print(
-                f"{variant}: final metric {est['value']:.2f} s [{est['low']:.2f}, {est['high']:.2f}]; last {TAIL} "
-                f"episodes: mean drive {tail['value']:.1f} s [{tail['low']:.1f}, {tail['high']:.1f}], crashes "
-                f"{crash['value']:.2f} [{crash['low']:.2f}, {crash['high']:.2f}] ({entry['n_seeds']} finished seed(s), "
-                "95% bootstrap)"
-            )
-    print(f"wrote {os.fspath(Path(args.out) / 'summary.json')} and drive.png")
+            check_variant(variant, config)
+        for variant in args.variant:
+            for seed in seeds:
+                _run_and_print(variant, seed, out.path, config, progress=not args.no_progress)
+    print_summary(write_report(out))
     return 0
+
+
+def _run_and_print(variant: str, seed: int, out_dir: Path, config: DriveConfig, progress: bool) -> None:
+    try:
+        res = run_seed(variant, seed, out_dir=out_dir, config=config, progress=progress)
+    except RunLocked as err:
+        print(f"{variant} seed {seed}: skipped, {err}")
+        return
+    print(
+        f"{variant} seed {seed}: {res['episodes']} episodes in {res['steps']} steps, final metric "
+        f"{res['final_metric']:.2f} s, greedy evaluation {res['eval_mean_seconds']:.2f} s, "
+        f"crashes {res['crash_fraction']:.2f} ({res['seconds']:.0f} s)"
+    )
+
+
+def _require_deep() -> None:
+    import importlib.util
+
+    missing = [m for m in ("torch", "stable_baselines3", "highway_env") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UsageError(f"the drive needs {', '.join(missing)}: pip install 'asrn[deep]'")
+
+
+# --------------------------------------------------------------------------------------------
+# Sweep entry
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DriveParams(DriveConfig):
+    """One driving run in a sweep: :class:`DriveConfig`'s fields, the variant, and ``out_dir``, the
+    experiment directory where the run keeps its checkpoints (on the worker that runs it)."""
+
+    variant: str = "asrn"
+    out_dir: str = "runs/drive"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_choice("variant", self.variant, DRIVE_VARIANTS)
+        check_variant(self.variant, self)
+        if not self.out_dir.strip():
+            raise ValueError("out_dir must name a folder")
+        _require_deep()
+
+    def config(self) -> DriveConfig:
+        values = {k: v for k, v in asdict(self).items() if k not in ("variant", "out_dir")}
+        return DriveConfig(**values)
+
+
+_NOT_RESULTS = {"variant", "seed", "seconds", "config", "steps", "finished"}
+
+
+def run_drive(params: DriveParams, seed: int | np.random.SeedSequence) -> dict[str, Any]:
+    """One run of :func:`run_seed` for a sweep (resuming from its own checkpoint): its scalar results,
+    without those that repeat a parameter and without wall-clock time (which differs between machines)."""
+    if isinstance(seed, np.random.SeedSequence):
+        seed = int(seed.generate_state(1, np.uint64)[0] >> np.uint64(1))
+    result = run_seed(params.variant, seed, out_dir=params.out_dir, config=params.config(), progress=False)
+    return {k: v for k, v in result.items() if k not in _NOT_RESULTS}
+
+
+def _register_sweep_entry() -> None:
+    from asrn.experiments.registry import Experiment, register_experiment
+
+    register_experiment(
+        Experiment(
+            name="drive",
+            params_class=DriveParams,
+            run=run_drive,
+            description="DQN driving on highway-fast-v0 (fig 7): none, uniform, uniform-matched, normalized, asrn",
+        )
+    )
+
+
+_register_sweep_entry()
+
+
+__all__ = [
+    "DRIVE_VARIANTS",
+    "SMOKE",
+    "DriveConfig",
+    "DriveParams",
+    "eval_mean_seconds",
+    "evaluate",
+    "evaluation_seeds",
+    "load_replay_npz",
+    "make_env",
+    "metric_curve",
+    "run_drive",
+    "run_seed",
+    "save_replay_npz",
+]
