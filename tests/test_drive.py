@@ -98,6 +98,7 @@ def test_drive_smoke_end_to_end_with_resume(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary["variants"]) == {"asrn", "normalized"}
     assert set(summary["variants"]["asrn"]["probability_of_improvement"]) == {"normalized"}
+    assert summary["matched_sigma"]["source_runs"] == ["runs/asrn_s0"] and summary["matched_sigma"]["sigma"] > 0
     assert (tmp_path / "drive.png").stat().st_size > 0 and (tmp_path / "drive-seeds.png").stat().st_size > 0
     assert not (tmp_path / "runs/asrn_s0/checkpoint").exists()
     assert run_seed("asrn", 0, out_dir=tmp_path, config=SMOKE, progress=False) == done  # not run again

@@ -169,7 +169,25 @@ def summarise(runs: dict[tuple[str, int], dict[str, Any]]) -> dict[str, Any]:
     for variant in [v for v in DRIVE_VARIANTS if v in by_variant]:
         summary["variants"][variant] = _variant_summary(by_variant[variant])
     summary.update(_comparisons(summary["variants"]))
+    matched = _matched_source(by_variant.get("asrn", {}))
+    if matched is not None:
+        summary["matched_sigma"] = matched
     return summary
+
+
+def _matched_source(seeds: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
+    """The ``uniform-matched`` sigma these ASRN runs give, and where it came from (SPEC 7)."""
+    from asrn.experiments.deep import matched_sigma
+
+    records = {s: e for s, e in seeds.items() if e["finished"] and e["asrn_noised"]}
+    if not records:
+        return None
+    return {
+        "sigma": matched_sigma(records.values()),
+        "definition": "RMS of N_b over every reward noised, pooled over the finished asrn runs",
+        "source_runs": [f"runs/asrn_s{s}" for s in sorted(records, key=int)],
+        "noised_rewards": int(sum(e["asrn_noised"] for e in records.values())),
+    }
 
 
 def write_report(out: OutputDir | str | os.PathLike[str]) -> dict[str, Any]:
@@ -289,6 +307,9 @@ def print_summary(summary: dict[str, Any]) -> None:
         print("; ".join(parts))
     if "detectable_difference_note" in summary:
         print(summary["detectable_difference_note"])
+    if "matched_sigma" in summary:
+        m = summary["matched_sigma"]
+        print(f"uniform-matched sigma from {len(m['source_runs'])} asrn run(s): {m['sigma']:.6g} (--matched-sigma)")
 
 
 __all__ = ["print_summary", "read_runs", "summarise", "write_report"]
