@@ -20,14 +20,14 @@ from pathlib import Path
 
 import numba
 
-from asrn.envs.bandit import BanditArms
-from asrn.experiments import bandit_figures as bf
+from asrn.experiments.bandit import config as bf
+from asrn.experiments.bandit.figures import RUNS
 from asrn.learners.fast import simulate
-from asrn.learners.tabular import TabularConfig, TabularQAgent
+from asrn.learners.tabular import TabularQAgent
 from asrn.scheme import ASRNConfig
 
-ARMS = BanditArms(0.0, 0.0, 1.0, 10.0)
-LEARNER = TabularConfig(alpha=0.1, gamma=0.9, epsilon=1.0, epsilon_decay=0.999)
+ARMS = bf.FIG2_ARMS
+LEARNER = bf.FIG2_LEARNER
 
 
 def fast_rate(agents: int, pulls: int, asrn: ASRNConfig | None, repeats: int = 3) -> tuple[float, float]:
@@ -59,7 +59,8 @@ def fig5_wall(grid: bf.GridFigure, with_asrn: bool) -> tuple[float, float]:
     preset = bf.BanditPreset(bf.REFERENCE.name, bf.REFERENCE.fig1, bf.REFERENCE.fig2, bf.REFERENCE.fig4, grid)
     with tempfile.TemporaryDirectory() as tmp:
         start, cpu = time.perf_counter(), time.process_time()
-        bf.run_fig5(preset, Path(tmp), seed=0, with_asrn=with_asrn)
+        run = RUNS["fig5-asrn" if with_asrn else "fig5"]
+        run.simulate(preset, {"fig5-asrn" if with_asrn else "fig5": Path(tmp)}, run.seed(0))
         return time.perf_counter() - start, (time.process_time() - cpu) / numba.get_num_threads()
 
 

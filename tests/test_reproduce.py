@@ -1,17 +1,19 @@
-"""``asrn reproduce``: a small-scale run of every figure, its data contract, its errors, and the
-pieces the figures are made of (box filter, trap events, fig-5 border, CSV round trip)."""
+"""``asrn reproduce``: a small-scale run of every figure, its data contract, its errors, its files,
+and the pieces the figures are made of (the table, box filter, trap events, fig-5 border, CSV)."""
 
 from __future__ import annotations
 
 import csv
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from asrn.cli import main
-from asrn.experiments import bandit_figures as bf
-from asrn.experiments.reproduce import ALL
+from asrn.experiments.bandit import config, figures, measures, plot, published, tidy
+from asrn.experiments.bandit.figures import FIGURES, NAMES
 
 SMALL = ["--agents", "4", "--pulls", "200", "--grid", "3", "--seed", "1", "--no-progress"]
 
@@ -38,7 +40,7 @@ def _header(path):
 
 
 def test_every_figure_writes_its_files_and_columns(small_run):
-    for fig in ALL:
+    for fig in NAMES:
         d = small_run / fig
         for name in (f"{fig}.png", f"{fig}.pdf", f"{fig}.csv", "summary.json"):
             assert (d / name).is_file(), f"{fig}/{name} missing"
@@ -48,16 +50,16 @@ def test_every_figure_writes_its_files_and_columns(small_run):
 
 
 def test_csv_shapes_and_summaries(small_run):
-    fig1 = bf.read_csv(small_run / "fig1" / "fig1.csv")
+    fig1 = tidy.read_csv(small_run / "fig1" / "fig1.csv")
     assert len(fig1["pull"]) == 200 * 4 and set(fig1["agent"]) == {0, 1, 2, 3}
-    fig2 = bf.read_csv(small_run / "fig2" / "fig2.csv")
+    fig2 = tidy.read_csv(small_run / "fig2" / "fig2.csv")
     assert len(fig2["pull"]) == 200
     assert np.all((fig2["fraction_right_with"] >= 0) & (fig2["fraction_right_with"] <= 1))
     s2 = json.loads((small_run / "fig2" / "summary.json").read_text())
     assert set(s2["final_fraction_right"]) == {"without_asrn", "with_asrn"} and s2["agents"] == 4
     s4 = json.loads((small_run / "fig4" / "summary.json").read_text())
     assert isinstance(s4["trap_entries"], list) and isinstance(s4["trap_exits"], list)
-    fig5 = bf.read_csv(small_run / "fig5" / "fig5.csv")
+    fig5 = tidy.read_csv(small_run / "fig5" / "fig5.csv")
     assert len(fig5["n_right"]) == 9 and np.all(fig5["agents"] == 4)
     assert np.all((fig5["n_right"] >= 0) & (fig5["n_right"] <= 4))
     s5 = json.loads((small_run / "fig5" / "summary.json").read_text())
@@ -68,8 +70,8 @@ def test_csv_shapes_and_summaries(small_run):
 
 
 def test_fig3_loss_is_nan_only_where_a_group_is_empty(small_run):
-    fig2 = bf.read_csv(small_run / "fig2" / "fig2.csv")
-    fig3 = bf.read_csv(small_run / "fig3" / "fig3.csv")
+    fig2 = tidy.read_csv(small_run / "fig2" / "fig2.csv")
+    fig3 = tidy.read_csv(small_run / "fig3" / "fig3.csv")
     for which in ("without", "with"):
         frac = fig2[f"fraction_right_{which}"]
         assert np.array_equal(np.isnan(fig3[f"loss_right_{which}"]), frac == 0)
@@ -78,18 +80,20 @@ def test_fig3_loss_is_nan_only_where_a_group_is_empty(small_run):
 
 def test_report_puts_published_beside_measured(small_run):
     md = (small_run / "report.md").read_text()
-    for fig in ALL:
+    for fig in NAMES:
         assert f"## {fig}" in md
     assert "| quantity | published | measured [95% CI] | consistent |" in md
     html = (small_run / "report.html").read_text()
-    assert html.count('src="data:image/png;base64,') == len(ALL) + 1  # and fig 5 beside fig5-asrn
+    assert html.count('src="data:image/png;base64,') == len(NAMES) + 1  # and fig 5 beside fig5-asrn
 
 
-def test_plots_redraw_from_saved_files(small_run):
-    for fig in ALL:
-        png = small_run / fig / f"{fig}.png"
+def test_plots_redraw_from_saved_files(small_run, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(small_run, copy)
+    for fig in NAMES:
+        png = copy / fig / f"{fig}.png"
         png.unlink()
-        bf.PLOTS[fig](small_run / fig)
+        FIGURES[fig].plot(copy / fig)
         assert png.is_file()
 
 
@@ -138,7 +142,7 @@ def test_unwritable_out(tmp_path, capsys):
 
 
 def test_presets_follow_spec_section_3():
-    ref, paper = bf.PRESETS["reference"], bf.PRESETS["paper"]
+    ref, paper = config.PRESETS["reference"], config.PRESETS["paper"]
     assert (ref.fig2.agents, ref.fig2.pulls, ref.fig2.arms.sigma_right, ref.fig2.box) == (100, 10000, 10.0, 300)
     assert (ref.fig1.arms.sigma_right, ref.fig1.learner.epsilon_decay, ref.fig1.box) == (8.0, 0.99, 300)
     assert (paper.fig1.arms.sigma_right, paper.fig1.learner.alpha, paper.fig1.learner.gamma) == (2.5, 0.05, 0.95)
@@ -152,7 +156,7 @@ def test_presets_follow_spec_section_3():
 
 def test_box_filter_valid_mode_and_nan():
     x = np.array([1.0, 2.0, 3.0, 4.0, np.nan, 6.0])
-    y = bf.box_filter(x, 2)
+    y = plot.box_filter(x, 2)
     assert len(y) == 5
     np.testing.assert_allclose(y[:3], [1.5, 2.5, 3.5])
     assert np.isnan(y[3]) and np.isnan(y[4])
@@ -161,20 +165,20 @@ def test_box_filter_valid_mode_and_nan():
 def test_trap_events_by_hand():
     # Initial Q prefers right; after pull 1 left is preferred (entry), after pull 3 right again (exit).
     q = np.array([[0, 10], [0, 5], [0, -1], [0, -1], [-2, -1], [-2, -1]], dtype=float)
-    assert bf.trap_events(q) == ([1], [3])
+    assert measures.trap_events(q) == ([1], [3])
 
 
 def test_fig5_border_by_hand():
     sr = np.array([0.0, 1.0, 2.0, 3.0])
-    assert bf.fig5_border(sr, np.array([1.0, 0.75, 0.25, 0.0])) == pytest.approx(1.5)
-    assert bf.fig5_border(sr, np.array([0.2, 0.1, 0.0, 0.0])) == 0.0
-    assert np.isnan(bf.fig5_border(sr, np.ones(4)))
+    assert measures.fig5_border(sr, np.array([1.0, 0.75, 0.25, 0.0])) == pytest.approx(1.5)
+    assert measures.fig5_border(sr, np.array([0.2, 0.1, 0.0, 0.0])) == 0.0
+    assert np.isnan(measures.fig5_border(sr, np.ones(4)))
 
 
 def test_csv_round_trip(tmp_path):
     path = tmp_path / "x.csv"
-    bf.write_csv(path, {"a": np.array([1, 2]), "b": np.array([0.5, np.nan])})
-    back = bf.read_csv(path)
+    tidy.write_csv(path, {"a": np.array([1, 2]), "b": np.array([0.5, np.nan])})
+    back = tidy.read_csv(path)
     np.testing.assert_array_equal(back["a"], [1, 2])
     assert back["b"][0] == 0.5 and np.isnan(back["b"][1])
 
@@ -186,7 +190,7 @@ def test_read_heatmap_recovers_a_drawn_grid(tmp_path):
     d = tmp_path / "fig5"
     d.mkdir()
     sl, sr = np.arange(50) * 0.2, np.arange(50) * 0.4
-    bf.write_csv(
+    tidy.write_csv(
         d / "fig5.csv",
         {
             "sigma_left": np.repeat(sl, 50),
@@ -198,6 +202,57 @@ def test_read_heatmap_recovers_a_drawn_grid(tmp_path):
     (d / "summary.json").write_text(
         json.dumps({"grid": {"sigma_left": sl.tolist(), "sigma_right": sr.tolist()}, "agents": 50, "asrn": None})
     )
-    bf.plot_fig5(d)
-    read = bf.read_heatmap(d / "fig5.png", 50, 50, vmax=50)
+    plot.plot_fig5(d)
+    read = published.read_heatmap(d / "fig5.png", 50, 50, vmax=50)
     assert np.abs(read - counts).max() <= 0.5
+
+
+# -- outputs (SPEC section 8) ----------------------------------------------------------------------
+
+
+def test_the_files_written_are_the_planned_ones_and_recorded(small_run):
+    written = {p.relative_to(small_run) for p in small_run.rglob("*") if p.is_file()}
+    planned = set(figures.planned_files(list(NAMES)))
+    assert written - {Path(".asrn-written.json")} == planned
+    recorded = json.loads((small_run / ".asrn-written.json").read_text())["files"]
+    assert {Path(k) for k in recorded} == planned
+
+
+def test_a_file_asrn_did_not_write_is_never_replaced(tmp_path, capsys):
+    out = tmp_path / "r"
+    (out / "fig4").mkdir(parents=True)
+    mine = out / "fig4" / "fig4.csv"
+    mine.write_text("my own numbers\n")
+    for extra in ([], ["--force"]):
+        assert main(["reproduce", "fig4", "--out", str(out), *SMALL, *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "fig4.csv" in err and "not written by asrn" in err and len(err.splitlines()) == 1
+    assert mine.read_text() == "my own numbers\n" and not (out / "fig4" / "summary.json").exists()
+
+
+def test_smoke_runs_every_figure_into_its_own_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["reproduce", "--smoke", "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "results-smoke" / "fig2" / "summary.json").read_text())
+    assert (summary["agents"], summary["pulls"]) == (4, 200)
+    assert all((tmp_path / "results-smoke" / f / "summary.json").is_file() for f in NAMES)
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("seed", [str(2**63), "1.5"])
+def test_seed_range(tmp_path, capsys, seed):
+    assert main(["reproduce", "fig4", "--seed", seed, "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    assert "--seed must be an integer in [0, 2**63)" in capsys.readouterr().err
+
+
+def test_the_table_of_figures():
+    from asrn.experiments import reproduce
+
+    assert reproduce.NAMES == NAMES == ("fig1", "fig2", "fig3", "fig4", "fig5", "fig5-asrn")
+    assert FIGURES["fig2"].run is FIGURES["fig3"].run
+    assert FIGURES["fig5"].run.seed(3).entropy == FIGURES["fig5-asrn"].run.seed(3).entropy  # the same agents
+    assert len({f.run.seed_key for f in FIGURES.values()}) == 4
+    ref = config.REFERENCE
+    assert figures.total_steps(ref, ["fig2", "fig3"]) == 2 * 100 * 10000
+    assert figures.total_steps(ref, list(NAMES)) == 2 * 10 * 2000 + 2 * 100 * 10000 + 1000 * 400 + 2 * 1_250_000_000
+    assert "fig5-asrn/fig5-beside.png" in {p.as_posix() for p in figures.planned_files(["fig5-asrn"])}

@@ -10,7 +10,8 @@ optional table (rows of strings keyed by column name). :func:`write_report` writ
   HTML-escaped.
 
 Numbers with their confidence intervals are written by :func:`format_estimate`, so that every
-report shows them alike.
+report shows them alike. Both files are written atomically through :mod:`asrn._io`, which also
+holds the figure writer (:func:`asrn._io.save_figure`, importable from here as before).
 """
 
 from __future__ import annotations
@@ -22,7 +23,10 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from asrn._io import save_figure, write_text_atomic
 from asrn.stats import Estimate
+
+__all__ = ["Section", "format_estimate", "save_figure", "write_report"]
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".svg": "image/svg+xml", ".gif": "image/gif"}
 """Figure formats a browser shows inline; others (PDF) are linked, as in the Markdown."""
@@ -40,26 +44,6 @@ th, td { border: 1px solid #ccc; padding: .3rem .6rem; text-align: left; vertica
 th { background: #f4f4f4; }
 code { background: #f4f4f4; padding: 0 .2rem; }
 """
-
-
-def save_figure(fig, path: Path, dpi: int | None = 120, close: bool = True) -> Path:
-    """Write a matplotlib figure through a temporary file and an atomic rename; close it after.
-
-    An interrupted run never leaves a half-written image behind for a report to embed. Pass
-    ``close=False`` to write the same figure in another format next.
-    """
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
-    finally:
-        if close:
-            plt.close(fig)
-        tmp.unlink(missing_ok=True)
-    return path
 
 
 @dataclass
@@ -99,8 +83,8 @@ def write_report(out_dir: Path, title: str, sections: list[Section]) -> tuple[Pa
     out_dir.mkdir(parents=True, exist_ok=True)
     md_path = out_dir / "report.md"
     html_path = out_dir / "report.html"
-    md_path.write_text(_markdown(out_dir, title, sections), encoding="utf-8")
-    html_path.write_text(_html(out_dir, title, sections), encoding="utf-8")
+    write_text_atomic(md_path, _markdown(out_dir, title, sections))
+    write_text_atomic(html_path, _html(out_dir, title, sections))
     return md_path, html_path
 
 

@@ -1,8 +1,20 @@
-"""Environments: the two-armed bandit (tabular) and its registered Gymnasium ids."""
+"""Environments: the two-armed bandit (tabular), the deep bandits, and their Gymnasium ids.
+
+Importing :mod:`asrn` (or this package) registers every id in :data:`ENV_IDS` under the ``asrn/``
+namespace, as ``ale_py`` and ``highway_env`` do; entry points are strings, so no environment
+module beyond the tabular bandit is imported until ``gymnasium.make`` asks for it::
+
+    import gymnasium as gym
+    import asrn
+
+    gym.register_envs(asrn)  # a no-op that tells linters the import is used
+    env = gym.make("asrn/BrokenArmedBandit-v0")
+"""
 
 from gymnasium.envs.registration import register, registry
 
 from asrn.envs.bandit import LEFT, RIGHT, BanditArms, TwoArmedBanditEnv, VectorBandit
+from asrn.experiments.bandit.fig2 import FIG2
 
 ENV_IDS: list[str] = []
 """Every Gymnasium id this package registers (each is run through ``check_env`` in the tests)."""
@@ -15,7 +27,14 @@ def _register(env_id: str, entry_point: str, **kwargs) -> None:
 
 
 _register("asrn/TwoArmedBandit-v0", "asrn.envs.bandit:TwoArmedBanditEnv", sigma_left=0.5, sigma_right=7.0)
-_register("asrn/BrokenArmedBandit-v0", "asrn.envs.bandit:TwoArmedBanditEnv", sigma_left=0.0, sigma_right=10.0)
+_register(
+    "asrn/BrokenArmedBandit-v0",
+    "asrn.envs.bandit:TwoArmedBanditEnv",
+    mu_left=FIG2.mu_left,
+    sigma_left=FIG2.sigma_left,
+    mu_right=FIG2.mu_right,
+    sigma_right=FIG2.sigma_right,
+)
 _register("asrn/DeepBandit-v0", "asrn.envs.deep_bandit:DeepBanditEnv")
 _register("asrn/ContinuousDeepBandit-v0", "asrn.envs.deep_bandit:ContinuousDeepBanditEnv")
 

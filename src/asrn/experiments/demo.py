@@ -1,41 +1,51 @@
 """The broken-armed bandit demo: the Boring Areas Trap without ASRN, and its cure with it.
 
-Fig 2's parameters (SPEC section 3, reference program): arms 0, 0 / 1, 10; alpha 0.1, gamma 0.9,
-epsilon 1 decayed by 0.999 per pull, optimal initialisation, self bootstrap; ASRN calibrated on
-each agent's first tenth of the pulls.
+Fig 2's parameters (:mod:`asrn.experiments.bandit.fig2`, SPEC section 3, reference program):
+arms 0, 0 / 1, 10; alpha 0.1, gamma 0.9, epsilon 1 decayed by 0.999 per pull, optimal
+initialisation, self bootstrap; ASRN calibrated on each agent's first tenth of the pulls. The
+agents learn with the numpy reference learner :func:`asrn.learners.tabular.run_tabular`.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from asrn._validate import check_int
-from asrn.envs.bandit import BanditArms
-from asrn.learners.tabular import TabularConfig, run_tabular
-from asrn.scheme import ASRNConfig
+from asrn._validate import check_int, check_seed
+from asrn.experiments.bandit.config import REFERENCE
+from asrn.experiments.bandit.fig2 import FIG2
+from asrn.learners.tabular import run_tabular
+
+SMOKE = {"agents": 20, "pulls": 300}
+"""``asrn demo --smoke``: a run of a fraction of a second, the same code path."""
 
 
 @dataclass(frozen=True)
 class DemoResult:
+    """The demo's outcome: the fraction of agents preferring the interesting arm at the end."""
+
     agents: int
+    """Independent agents."""
     pulls: int
+    """Pulls per agent."""
     fraction_right_without: float
+    """Fraction preferring right after the last pull, without ASRN."""
     fraction_right_with: float
+    """The same agents with ASRN."""
     seconds: float
+    """Wall time of both runs."""
 
 
-def run_demo(agents: int = 1000, pulls: int = 10000, seed: int = 0) -> DemoResult:
-    agents = check_int("agents", agents, minimum=1)
-    pulls = check_int("pulls", pulls, minimum=10)
-    arms = BanditArms(mu_left=0.0, sigma_left=0.0, mu_right=1.0, sigma_right=10.0)
-    config = TabularConfig(alpha=0.1, gamma=0.9, epsilon=1.0, epsilon_decay=0.999)
+def run_demo(agents: int = 1000, pulls: int = FIG2.pulls, seed: int = 0) -> DemoResult:
+    """Fig 2's bandit with ``agents`` agents of ``pulls`` pulls, without and with ASRN, same seed."""
+    fig = replace(REFERENCE.fig2, agents=check_int("agents", agents, minimum=1), pulls=check_int("pulls", pulls, 100))
+    seed = check_seed(seed)
     start = time.perf_counter()
-    plain = run_tabular(config, arms, agents, pulls, seed=seed, record=())
-    noised = run_tabular(config, arms, agents, pulls, seed=seed, asrn=ASRNConfig(calibration=pulls // 10), record=())
+    plain = run_tabular(fig.learner, fig.arms, fig.agents, fig.pulls, seed=seed, record=())
+    noised = run_tabular(fig.learner, fig.arms, fig.agents, fig.pulls, seed=seed, asrn=fig.asrn, record=())
     return DemoResult(
-        agents=agents,
-        pulls=pulls,
+        agents=fig.agents,
+        pulls=fig.pulls,
         fraction_right_without=float(plain.final_prefers_right.mean()),
         fraction_right_with=float(noised.final_prefers_right.mean()),
         seconds=time.perf_counter() - start,
@@ -43,15 +53,19 @@ def run_demo(agents: int = 1000, pulls: int = 10000, seed: int = 0) -> DemoResul
 
 
 def register(subparsers) -> None:
+    """Add ``asrn demo`` to the command line."""
     p = subparsers.add_parser("demo", help="broken-armed bandit with and without ASRN (a few seconds)")
-    p.add_argument("--agents", type=int, default=1000, help="independent agents (default 1000)")
-    p.add_argument("--pulls", type=int, default=10000, help="pulls per agent (default 10000)")
-    p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    p.add_argument("--agents", type=int, default=None, help="independent agents (default 1000)")
+    p.add_argument("--pulls", type=int, default=None, help=f"pulls per agent, >= 100 (default {FIG2.pulls})")
+    p.add_argument("--seed", type=int, default=0, help="root seed, an integer in [0, 2**63) (default 0)")
+    p.add_argument("--smoke", action="store_true", help="a fraction of a second: 20 agents x 300 pulls")
     p.set_defaults(func=_main)
 
 
 def _main(args) -> int:
-    res = run_demo(args.agents, args.pulls, args.seed)
+    sizes = dict(SMOKE) if args.smoke else {"agents": 1000, "pulls": FIG2.pulls}
+    sizes.update({k: v for k, v in (("agents", args.agents), ("pulls", args.pulls)) if v is not None})
+    res = run_demo(sizes["agents"], sizes["pulls"], args.seed)
     print(f"broken-armed bandit, {res.agents} agents x {res.pulls} pulls (fig 2 parameters)")
     print(f"  fraction preferring right, without ASRN: {res.fraction_right_without:.3f}")
     print(f"  fraction preferring right, with ASRN:    {res.fraction_right_with:.3f}")
