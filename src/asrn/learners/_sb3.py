@@ -40,16 +40,36 @@ NOISE_TIMINGS = ("replay", "store")
 _NOISE_STREAM = 0x5A52  # spawn key that separates the noise stream from other uses of the seed
 _LOG_EVERY_BIN = ("stdout",)  # per-bin values go to csv/tensorboard, not to the console table
 
-SB3_SOURCES: dict[str, str] = {
-    # "module:qualname" of an SB3 function -> sha256 of its source, as the asrn code was written
-    # against it (stable-baselines3 2.9.2). Copied loops must be re-checked line by line when one
-    # of these changes; methods whose internals the adapters rely on are pinned as well.
-    "stable_baselines3.dqn.dqn:DQN.train": "",
-    "stable_baselines3.sac.sac:SAC.train": "",
-    "stable_baselines3.td3.td3:TD3.train": "",
-    "stable_baselines3.common.on_policy_algorithm:OnPolicyAlgorithm.collect_rollouts": "",
-    "stable_baselines3.common.buffers:RolloutBuffer.compute_returns_and_advantage": "",
-    "stable_baselines3.common.off_policy_algorithm:OffPolicyAlgorithm._store_transition": "",
+SB3_SOURCES: dict[str, tuple[str, str]] = {
+    # "module:qualname" of an SB3 function -> (sha256 of its source as the asrn code was written
+    # against it, stable-baselines3 2.9.2; what to re-check when it changes).
+    "stable_baselines3.dqn.dqn:DQN.train": (
+        "696507cb4053336a892a34781e07fc6884c8d43673ea5cc7cb463f64e086c17e",
+        "ASRNDQN.train is a copy of it: same tensor operations in the same order",
+    ),
+    "stable_baselines3.sac.sac:SAC.train": (
+        "0ac7abe1c18ba7fe1b8a5bbf2b301b6fff4f4573aa02c4342187a953600ce50c",
+        "ASRNSAC.train/_gradient_step/_entropy_step/_soft_next_value are a copy of it, in the same order",
+    ),
+    "stable_baselines3.td3.td3:TD3.train": (
+        "4f3638f813b0efba78224a5bf37c407f045c868efa60fcbefc717c02b5ddbc78",
+        "ASRNTD3.train/_smoothed_next_value/_delayed_update are a copy of it, in the same order",
+    ),
+    "stable_baselines3.common.on_policy_algorithm:OnPolicyAlgorithm.collect_rollouts": (
+        "07f9eed35d9d7392f6ce287dc9d55aede83d8b0f93d34cb5d643410cdf11e3b7",
+        "the on-policy adapter relies on callback.on_step() running after env.step and before the "
+        "truncation bootstrap is folded into `rewards`, on the local names `rewards` and `rollout_buffer`, "
+        "and on compute_returns_and_advantage being called once the rollout is complete",
+    ),
+    "stable_baselines3.common.buffers:RolloutBuffer.compute_returns_and_advantage": (
+        "1a229ef50a037a1e6ee33544d9817fb9ea41bef6ece3867f00ddf1f1efd6a6a0",
+        "OnPolicyASRN._rollout_td computes GAE's delta_t the same way",
+    ),
+    "stable_baselines3.common.off_policy_algorithm:OffPolicyAlgorithm._store_transition": (
+        "3acfadcbf8b1ea11b80e9d54a75bc894112b146c5cb164b26c2d419fbc48ec54",
+        "store-time noise changes the reward before it; OffPolicyASRN._store_time_td bootstraps through "
+        "truncations as the buffer does",
+    ),
 }
 
 
