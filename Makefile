@@ -1,9 +1,9 @@
-# Two entry points for a fresh machine: `make reproduce` and `make test`.
+# Entry points for a fresh machine: `make reproduce`, `make test` and `make docs`.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: reproduce test lint
+.PHONY: reproduce test lint docs
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -21,6 +21,11 @@ $(VENV)/.dev: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -e ".[deep,ray,dev]"
 	touch $@
 
+# The API reference's builder (mkdocs with mkdocstrings); it reads the sources, imports nothing heavy.
+$(VENV)/.docs: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -e ".[docs]"
+	touch $@
+
 reproduce: $(VENV)/.core
 	$(BIN)/asrn reproduce all --out results --force
 
@@ -29,3 +34,7 @@ lint: $(VENV)/.dev
 
 test: lint
 	$(BIN)/pytest
+
+# The API reference from the docstrings, warnings as errors; the site goes to site/.
+docs: $(VENV)/.docs
+	$(BIN)/mkdocs build --strict
