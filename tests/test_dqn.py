@@ -22,6 +22,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 from asrn.envs.deep_bandit import DeepBanditEnv  # noqa: E402
 from asrn.learners.dqn import ASRNDQN  # noqa: E402
 from asrn.scheme import ASRNConfig  # noqa: E402
+from sb3_support import one_torch_thread, same, weights  # noqa: E402, F401
 
 pytestmark = pytest.mark.deep
 
@@ -38,14 +39,6 @@ SMALL = dict(
 
 def _env(n_envs: int = 1):
     return DummyVecEnv([lambda: DeepBanditEnv(n_features=3, episode_length=20) for _ in range(n_envs)])
-
-
-def _weights(model) -> list:
-    return [p.detach().clone() for p in model.policy.state_dict().values()]
-
-
-def _same(a, b) -> bool:
-    return len(a) == len(b) and all(th.equal(x, y) for x, y in zip(a, b, strict=True))
 
 
 # --------------------------------------------------------------------------------------------
@@ -173,19 +166,19 @@ def test_asrn_off_gives_sb3_weights_exactly(n_envs):
     # ASRNDQN's own update loop (taken whenever it records or noises) changes nothing either.
     recording = ASRNDQN("MlpPolicy", _env(n_envs), seed=7, record_td=True, **SMALL).learn(steps)
     calibrating = ASRNDQN("MlpPolicy", _env(n_envs), seed=7, asrn=ASRNConfig(calibration=10**7), **SMALL).learn(steps)
-    assert _same(_weights(plain), _weights(off))
-    assert _same(_weights(plain), _weights(recording)) and recording.last_td is not None
-    assert _same(_weights(plain), _weights(calibrating))
+    assert same(weights(plain), weights(off))
+    assert same(weights(plain), weights(recording)) and recording.last_td is not None
+    assert same(weights(plain), weights(calibrating))
     # And the comparison can fail: with ASRN calibrated early, the weights differ.
     on = ASRNDQN("MlpPolicy", _env(n_envs), seed=7, asrn=ASRNConfig(calibration=80), **SMALL).learn(steps)
     assert on.asrn_scheme.calibrated
-    assert not _same(_weights(plain), _weights(on))
+    assert not same(weights(plain), weights(on))
 
 
 def test_same_seed_same_weights_with_asrn():
     a = ASRNDQN("MlpPolicy", _env(), seed=3, asrn=ASRNConfig(calibration=80), **SMALL).learn(150)
     b = ASRNDQN("MlpPolicy", _env(), seed=3, asrn=ASRNConfig(calibration=80), **SMALL).learn(150)
-    assert _same(_weights(a), _weights(b))
+    assert same(weights(a), weights(b))
     assert a.asrn_scheme.state_dict() == b.asrn_scheme.state_dict()
 
 
@@ -207,7 +200,7 @@ def test_save_load_round_trip(tmp_path, calibration):
     loaded = ASRNDQN.load(path, env=_env(), device="cpu")
     assert loaded.asrn_scheme.state_dict() == model.asrn_scheme.state_dict()
     assert loaded.asrn_config == model.asrn_config
-    assert _same(_weights(loaded), _weights(model))
+    assert same(weights(loaded), weights(model))
     # Training continues from the saved scheme (counters keep growing; a frozen fit stays).
     seen = loaded.asrn_scheme.seen
     fit_before = None if not loaded.asrn_scheme.calibrated else loaded.asrn_scheme.fitted.to_dict()
@@ -227,7 +220,7 @@ def test_loaded_model_draws_the_same_noise(tmp_path):
     model.train(1, 4)
     loaded.train(1, 4)
     np.testing.assert_array_equal(model.last_td.rewards_used, loaded.last_td.rewards_used)
-    assert _same(_weights(model), _weights(loaded))
+    assert same(weights(model), weights(loaded))
 
 
 # --------------------------------------------------------------------------------------------
@@ -236,9 +229,9 @@ def test_loaded_model_draws_the_same_noise(tmp_path):
 
 
 def test_store_timing_noises_the_buffer_once():
-    model = ASRNDQN(
-        "MlpPolicy", _env(2), seed=2, asrn=ASRNConfig(calibration=40), noise_timing="store", **SMALL
-    ).learn(200)
+    model = ASRNDQN("MlpPolicy", _env(2), seed=2, asrn=ASRNConfig(calibration=40), noise_timing="store", **SMALL).learn(
+        200
+    )
     scheme = model.asrn_scheme
     # Transitions are scored once learning has started: 200 - 50 of the 200 (counted over both envs).
     assert scheme.seen == 200 - SMALL["learning_starts"]

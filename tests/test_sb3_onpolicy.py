@@ -21,6 +21,7 @@ from asrn.envs.deep_bandit import DeepBanditEnv  # noqa: E402
 from asrn.learners import ASRNA2C, ASRNPPO  # noqa: E402
 from asrn.learners.onpolicy import ASRNRolloutBuffer  # noqa: E402
 from asrn.scheme import ASRNConfig  # noqa: E402
+from sb3_support import one_torch_thread, same, weights  # noqa: E402, F401
 
 pytestmark = pytest.mark.deep
 
@@ -31,14 +32,6 @@ TINY = dict(policy_kwargs=dict(net_arch=[8]), device="cpu")
 
 def _env(n_envs: int = 1, episode_length: int = 6):
     return DummyVecEnv([lambda: DeepBanditEnv(n_features=3, episode_length=episode_length) for _ in range(n_envs)])
-
-
-def _weights(model) -> list:
-    return [p.detach().clone() for p in model.policy.state_dict().values()]
-
-
-def _same(a, b) -> bool:
-    return len(a) == len(b) and all(th.equal(x, y) for x, y in zip(a, b, strict=True))
 
 
 # --------------------------------------------------------------------------------------------
@@ -198,16 +191,16 @@ def test_asrn_off_gives_sb3_weights_exactly(parent, cls, kw, n_envs):
     off = cls("MlpPolicy", _env(n_envs), seed=7, **kw, **TINY).learn(steps)
     recording = cls("MlpPolicy", _env(n_envs), seed=7, record_td=True, **kw, **TINY).learn(steps)
     calibrating = cls("MlpPolicy", _env(n_envs), seed=7, asrn=ASRNConfig(calibration=10**7), **kw, **TINY).learn(steps)
-    assert _same(_weights(plain), _weights(off))
-    assert _same(_weights(plain), _weights(recording)) and recording.last_td is not None
-    assert _same(_weights(plain), _weights(calibrating))
+    assert same(weights(plain), weights(off))
+    assert same(weights(plain), weights(recording)) and recording.last_td is not None
+    assert same(weights(plain), weights(calibrating))
     # Calibration counts rollout transitions from the second rollout on.
     assert calibrating.asrn_scheme.seen == steps - kw["n_steps"] * n_envs
     asrn = ASRNConfig(calibration=kw["n_steps"] * n_envs, n_bins=2)
     on = cls("MlpPolicy", _env(n_envs), seed=7, asrn=asrn, **kw, **TINY)
     on.learn(steps)
     assert on.asrn_scheme.calibrated and on.asrn_scheme.noised > 0
-    assert not _same(_weights(plain), _weights(on))
+    assert not same(weights(plain), weights(on))
 
 
 def test_vecnormalize_scores_the_normalised_rewards():
