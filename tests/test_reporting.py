@@ -62,3 +62,15 @@ def test_missing_figure_is_refused_before_writing(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         write_report(tmp_path, "t", [Section("s", figures=[tmp_path / "nope.png"])])
     assert not (tmp_path / "report.md").exists()
+
+
+def test_files_go_through_the_io_leaf(tmp_path):
+    import asrn._io
+    import asrn.reporting
+
+    assert asrn.reporting.save_figure is asrn._io.save_figure
+    png = asrn.reporting.save_figure(plt.subplots(figsize=(1, 1))[0], tmp_path / "f.png")
+    write_report(tmp_path, "t", [Section("s", text="x", figures=[png])])
+    write_report(tmp_path, "t", [Section("s", text="y", figures=[png])])  # replaces, leaves no temporary file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.png", "report.html", "report.md"]
+    assert "y" in (tmp_path / "report.md").read_text().splitlines()
