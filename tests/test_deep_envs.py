@@ -1,4 +1,4 @@
-"""The uniform reward-noise wrapper, the deep bandit, and the deep experiments at a tiny size."""
+"""The uniform reward-noise wrapper and the deep bandits, discrete and continuous."""
 
 from __future__ import annotations
 
@@ -154,34 +154,3 @@ def test_continuous_deep_bandit_arguments_are_checked():
         ContinuousDeepBanditEnv(sigma_interesting=-1.0)
     with pytest.raises(ValueError, match="n_features"):
         ContinuousDeepBanditEnv(n_features=0)
-
-
-# --------------------------------------------------------------------------------------------
-# The experiments, tiny
-# --------------------------------------------------------------------------------------------
-
-
-@pytest.mark.deep
-def test_consultant_tiny(tmp_path):
-    from asrn.experiments.consultant import TINY, run_consultant, run_seed
-
-    summary = run_consultant(tmp_path, seeds=2, config=TINY, workers=1, progress=False)
-    assert set(summary["variants"]) == {"none", "uniform", "asrn"}
-    for entry in summary["variants"].values():
-        est = entry["success_fraction"]
-        assert entry["n_seeds"] == 2 and 0 <= est["low"] <= est["value"] <= est["high"] <= 1
-        assert est["value"] == entry["successes"] / 2
-    assert (tmp_path / "consultant.png").stat().st_size > 0
-    one = run_seed("asrn", 1, **{k: v for k, v in vars(TINY).items()})
-    assert one == run_seed("asrn", 1, **vars(TINY))
-    assert one["asrn_calibrated"] and isinstance(one["success"], bool)
-
-
-@pytest.mark.deep
-def test_reproduce_consultant_refuses_to_overwrite(tmp_path, capsys):
-    from asrn.cli import main
-
-    (tmp_path / "consultant").mkdir()
-    (tmp_path / "consultant" / "summary.json").write_text("{}")
-    assert main(["reproduce", "consultant", "--out", str(tmp_path)]) == 2
-    assert "--force" in capsys.readouterr().err

@@ -1,0 +1,91 @@
+"""``asrn consultant`` and ``asrn reproduce consultant``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+from pathlib import Path
+from typing import Any
+
+from asrn._io import OutputDir, UsageError, read_json
+from asrn._validate import check_int, check_seed
+from asrn.experiments.consultant.config import ALGO_NAMES, ConsultantConfig
+from asrn.experiments.deep import VARIANTS
+
+DEFAULT_VARIANTS = ("none", "uniform", "asrn")
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "consultant",
+        help="the manipulative consultant: a deep learner on the deep broken-armed bandit (needs asrn[deep])",
+        description="Train many seeds of each variant on the deep bandit (discrete for dqn/ppo/a2c, continuous "
+        "for sac/td3); rerun the same command to resume an interrupted run.",
+    )
+    p.add_argument("--algo", choices=ALGO_NAMES, default="dqn", help="the learner (default dqn)")
+    p.add_argument("--variant", choices=VARIANTS, nargs="+", default=list(DEFAULT_VARIANTS),
+                   help="variants to run (default: none uniform asrn; qrdqn with dqn only)")  # fmt: skip
+    p.add_argument("--seeds", type=int, default=20, help="seeds per variant (default 20)")
+    p.add_argument("--seed-start", type=int, default=0, help="the first seed (default 0): seeds S .. S+N-1")
+    p.add_argument("--out", required=True, help="output folder (an interrupted run resumes from it)")
+    p.add_argument("--sigma", type=float, default=None, help="interesting reward std (default 10; 0: the sanity check)")
+    p.add_argument("--steps", type=int, default=None, help="training steps per run (default: the algorithm's)")
+    p.add_argument("--noise-timing", choices=("replay", "store"), default="replay", help="ASRN noise timing")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--smoke", action="store_true", help="a seconds-long run of the same code path")
+    p.add_argument("--force", action="store_true", help="discard the runs an earlier call left in --out and start over")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=main)
+
+
+def config_from_args(args: argparse.Namespace) -> ConsultantConfig:
+    overrides: dict[str, Any] = {"algo": args.algo, "smoke": bool(args.smoke), "noise_timing": args.noise_timing}
+    if args.sigma is not None:
+        overrides["sigma_interesting"] = args.sigma
+    if args.steps is not None:
+        overrides["steps"] = check_int("--steps", args.steps, minimum=1)
+    return ConsultantConfig(**overrides)
+
+
+def main(args: argparse.Namespace) -> int:
+    from asrn.experiments.consultant.experiment import run_consultant
+    from asrn.experiments.consultant.report import summary_lines
+
+    _require_deep(args.variant)
+    config = config_from_args(args)
+    seeds = check_int("--seeds", args.seeds, minimum=1)
+    start = check_seed(args.seed_start, "--seed-start")
+    check_seed(start + seeds - 1, "--seed-start + --seeds - 1")
+    workers = check_int("--workers", args.workers, minimum=1)
+    summary = run_consultant(
+        OutputDir(args.out, force=True), config, args.variant, seeds, start, args.force, workers, not args.no_progress
+    )
+    print("\n".join(summary_lines(summary)))
+    seconds = read_json(Path(args.out) / "run.json", "consultant run file")["unit_seconds"]
+    shown = os.fspath(Path(args.out) / "summary.json")
+    print(f"{seconds:.0f} s of runs in all (every pass); wrote {shown}, consultant.png and consultant-seeds.png")
+    return 0
+
+
+def _require_deep(variants: list[str]) -> None:
+    needs = ["torch", "stable_baselines3"] + (["sb3_contrib"] if "qrdqn" in variants else [])
+    missing = [m for m in needs if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UsageError(f"the consultant needs {', '.join(missing)}: pip install 'asrn[deep]'")
+
+
+def reproduce_consultant(out: Path, force: bool = False, progress: bool = True) -> int:
+    """``asrn reproduce consultant --out DIR``: DQN, 20 seeds of none/uniform/asrn into ``DIR/consultant``."""
+    from asrn.experiments.consultant.experiment import run_consultant
+    from asrn.experiments.consultant.report import summary_lines
+
+    _require_deep(list(DEFAULT_VARIANTS))
+    target = Path(out) / "consultant"
+    outdir = OutputDir(target, force=True)
+    summary = run_consultant(outdir, ConsultantConfig(), DEFAULT_VARIANTS, 20, 0, force, 1, progress)
+    print("\n".join(summary_lines(summary)))
+    return 0
+
+
+__all__ = ["DEFAULT_VARIANTS", "config_from_args", "main", "register", "reproduce_consultant"]
