@@ -201,9 +201,10 @@ def test_existing_dir_and_changed_spec_refused(tmp_path):
     summary = run_sweep(_spec(seeds=1), out, workers=1, resume=True, progress=False)
     assert (summary.reused, summary.ran) == (4, 0)
     # two drivers on one directory: the second is refused while the first holds it
+    from asrn._io import OutputDir
     from asrn.sweep.runner import _lock
 
-    held = _lock(out)
+    held = _lock(OutputDir(out, force=True))
     try:
         with pytest.raises(SweepDirError, match="another sweep is running"):
             run_sweep(_spec(seeds=1), out, workers=1, resume=True, progress=False)

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import errno
+import sys
+
+from asrn.sweep.spec import MAX_UNITS
 
 
 def register(subparsers) -> None:
@@ -12,7 +16,7 @@ def register(subparsers) -> None:
         description=(
             "Run every (cell, seed) unit of a sweep spec. Each finished unit is written at once to "
             "DIR/units/; DIR/results.csv (one row per unit) and DIR/manifest.json are written at the "
-            "end. Exit status 1 when some unit failed."
+            "end. Exit status 1 when some unit failed or the directory could not be written, 2 for bad input."
         ),
     )
     p.add_argument("spec", nargs="?", help="the sweep spec (TOML)")
@@ -21,6 +25,16 @@ def register(subparsers) -> None:
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="process pool (default) or Ray")
     p.add_argument("--address", default=None, help="with --backend ray: join this cluster (e.g. auto, HOST:6379)")
     p.add_argument("--resume", action="store_true", help="continue the sweep in DIR; finished units are kept")
+    p.add_argument(
+        "--max-units",
+        type=int,
+        default=MAX_UNITS,
+        metavar="N",
+        help=f"refuse a spec of more than N units, cells x seeds (default {MAX_UNITS})",
+    )
+    p.add_argument(
+        "--dry-run", action="store_true", help="check the spec and DIR, say how many units would run, run nothing"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--list", action="store_true", help="list the experiments and their parameters, then exit")
     p.set_defaults(func=_main)
@@ -42,23 +56,46 @@ def _list() -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from asrn._io import UsageError
-    from asrn.sweep.runner import run_sweep, summary_line
+    from asrn._io import UsageError, clean_terminal
+    from asrn.sweep.runner import SweepWriteError, check_out_dir, check_run_options, run_sweep, summary_line
     from asrn.sweep.spec import load_spec
 
     if args.list:
         return _list()
-    if not args.spec or not args.out:
+    if not args.spec or args.out is None:
         raise UsageError("give a spec and --out DIR (or --list)")
-    spec = load_spec(args.spec)
-    summary = run_sweep(
-        spec,
-        args.out,
-        workers=args.workers,
-        backend=args.backend,
-        address=args.address,
-        resume=args.resume,
-        progress=not args.no_progress,
-    )
+    if args.max_units < 1:
+        raise UsageError(f"--max-units must be >= 1, got {args.max_units}")
+    spec = load_spec(args.spec, max_units=args.max_units)
+    check_run_options(args.workers, args.backend, args.address)
+    if args.dry_run:
+        resuming = check_out_dir(args.out, spec, args.resume)
+        n = spec.n_cells * len(spec.seeds)
+        what = "resume the sweep in" if resuming else "write"
+        print(
+            clean_terminal(
+                f"spec {args.spec}: {spec.n_cells} cell(s) x {len(spec.seeds)} seed(s) = {n} units of "
+                f"{spec.experiment!r}; would {what} {args.out}"
+            )
+        )
+        return 0
+    try:
+        summary = run_sweep(
+            spec,
+            args.out,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            resume=args.resume,
+            progress=not args.no_progress,
+        )
+    except SweepWriteError as err:
+        print(f"asrn sweep: error: {err}", file=sys.stderr)
+        return 1
+    except OSError as err:
+        if err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            raise UsageError(f"cannot write {args.out!r}: {err.strerror}") from None
+        print(clean_terminal(f"asrn sweep: error: {err.strerror or err} ({err.filename or args.out})"), file=sys.stderr)
+        return 1
     print(summary_line(summary))
     return 0 if summary.ok else 1

@@ -13,12 +13,16 @@ redrawn at any time without rerunning anything. For every result column, per cel
 
 Figures: a line plot with the interval as a band for a one-parameter grid, a heat map of the
 point estimates for a two-parameter grid; larger grids get the tables only.
+
+The report folder is an :class:`asrn._io.OutputDir`: a file asrn did not write there is never
+replaced, and an earlier report only with ``--force``. The table is checked against the manifest
+before anything is computed. Text from the spec (its name, description, text parameters) and
+from failed units' errors is shown literally, as code, in both the Markdown and the HTML.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import os
 from dataclasses import dataclass
@@ -27,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from asrn.reporting import save_figure
+from asrn._io import OutputDir, UsageError
 from asrn.stats import Estimate, bootstrap_ci, iqm_ci, median_ci, stratified_bootstrap_ci, wilson_interval
 
 NAN_ESTIMATE = Estimate(math.nan, math.nan, math.nan, "none")
@@ -150,14 +154,26 @@ def _value_text(value: Any) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
+def _plot_text(value: Any) -> str:
+    # Matplotlib reads text between dollar signs as maths; a label is shown as it is.
+    return _value_text(value).replace("$", r"\$")
+
+
+def md_literal(value: Any) -> str:
+    """``value`` as a Markdown code span: shown literally (no Markdown, no HTML) on a code host and
+    in the HTML report alike."""
+    text = " ".join(str(value).split()).replace("`", "'")
+    return f"`{text}`" if text else "``"
+
+
 def _axis_labels(values: list[Any]) -> tuple[list[float], list[str], bool]:
     numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
     if numeric:
         return [float(v) for v in values], [_value_text(v) for v in values], True
-    return list(range(len(values))), [_value_text(v) for v in values], False
+    return list(range(len(values))), [_plot_text(v) for v in values], False
 
 
-def plot_line(summary: MetricSummary, key: str, path: Path) -> Path:
+def plot_line(summary: MetricSummary, key: str, path: Path, owner: OutputDir | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,10 +196,10 @@ def plot_line(summary: MetricSummary, key: str, path: Path) -> Path:
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return _save(fig, path, owner)
 
 
-def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path) -> Path:
+def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path, owner: OutputDir | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -219,6 +235,14 @@ def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path) -> Path:
                     colour = "k" if shade > 0.6 else "w"
                     ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color=colour, fontsize=8)
     fig.tight_layout()
+    return _save(fig, path, owner)
+
+
+def _save(fig: Any, path: Path, owner: OutputDir | None) -> Path:
+    if owner is not None:
+        return owner.save_figure(fig, path.name)
+    from asrn._io import save_figure
+
     return save_figure(fig, path)
 
 
@@ -227,39 +251,46 @@ def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path) -> Path:
 # --------------------------------------------------------------------------------------------
 
 
+def summary_rows(summaries: list[MetricSummary], grid: list[str]) -> tuple[list[list[Any]], list[str]]:
+    """Every statistic as plain data: one row per (metric, cell, statistic), and the header."""
+    header = ["metric", "cell", *grid, "n", "statistic", "value", "low", "high", "method"]
+    rows = []
+    for s in summaries:
+        for cs in s.cells:
+            for stat, est in cs.estimates.items():
+                vals = [cs.values[k] for k in grid]
+                rows.append(
+                    [s.name, cs.cell, *vals, cs.n, stat, *(repr(float(x)) for x in (est.value, est.low, est.high))]
+                    + [est.method]
+                )
+    return rows, header
+
+
 def write_summary_csv(path: Path, summaries: list[MetricSummary], grid: list[str]) -> Path:
-    """Every statistic as plain data: one row per (metric, cell, statistic)."""
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(["metric", "cell", *grid, "n", "statistic", "value", "low", "high", "method"])
-        for s in summaries:
-            for cs in s.cells:
-                for stat, est in cs.estimates.items():
-                    vals = [cs.values[k] for k in grid]
-                    writer.writerow(
-                        [
-                            s.name,
-                            cs.cell,
-                            *vals,
-                            cs.n,
-                            stat,
-                            repr(float(est.value)),
-                            repr(float(est.low)),
-                            repr(float(est.high)),
-                            est.method,
-                        ]
-                    )
+    """Write :func:`summary_rows` to ``path`` (atomically; text cells safe in a spreadsheet)."""
+    from asrn._io import write_csv_atomic
+
+    rows, header = summary_rows(summaries, grid)
+    write_csv_atomic(path, rows, header)
     return path
 
 
 def build_report(
-    sweep_dir: str | os.PathLike[str], out: str | os.PathLike[str] | None = None, n_resamples: int = 2000
+    sweep_dir: str | os.PathLike[str],
+    out: str | os.PathLike[str] | None = None,
+    n_resamples: int = 2000,
+    force: bool = False,
 ) -> tuple[Path, Path]:
-    """Write the report of a finished sweep; return the Markdown and HTML paths."""
+    """Write the report of a finished sweep; return the Markdown and HTML paths.
+
+    ``out`` (default ``sweep_dir/report``) is an :class:`~asrn._io.OutputDir`: an earlier report
+    there is replaced only with ``force``, a file asrn did not write never.
+    """
     from asrn.experiments.registry import get_experiment
-    from asrn.reporting import Section, format_estimate, write_report
     from asrn.sweep.runner import read_manifest, read_results
 
+    if not 1 <= n_resamples <= MAX_RESAMPLES:
+        raise UsageError(f"--resamples must be in [1, {MAX_RESAMPLES}], got {n_resamples}")
     sweep_dir = Path(sweep_dir)
     manifest = read_manifest(sweep_dir)
     rows, types = read_results(sweep_dir)
@@ -269,22 +300,50 @@ def build_report(
         success = get_experiment(spec["experiment"]).success_metrics
     except ValueError:  # the experiment's extra is not installed here: the table is still data
         success = ()
+    owner = OutputDir(out if out is not None else sweep_dir / "report", force=force)
     summaries = summarise(rows, types, grid, success, n_resamples=n_resamples)
-    out_dir = Path(out) if out is not None else sweep_dir / "report"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_summary_csv(out_dir / "summary.csv", summaries, grid)
-
-    n_ok = sum(r["status"] == "ok" for r in rows)
+    figures = _figure_names(summaries, grid)
+    owner.claim("summary.csv", "report.md", "report.html", *figures.values())
+    summary, header = summary_rows(summaries, grid)
+    owner.write_csv("summary.csv", summary, header)
+    sections = [_intro_section(manifest, rows, n_resamples)]
+    sections += [_metric_section(s, grid, owner, figures.get(s.name)) for s in summaries]
     failed = [r for r in rows if r["status"] != "ok"]
-    title = f"Sweep {spec['name'] or spec['experiment']}"
+    if failed:
+        sections.append(_failed_section(failed))
+    return _write_report(owner, f"Sweep {md_literal(spec['name'] or spec['experiment'])}", sections)
+
+
+MAX_RESAMPLES = 1_000_000
+
+
+def _figure_names(summaries: list[MetricSummary], grid: list[str]) -> dict[str, str]:
+    if len(grid) not in (1, 2):
+        return {}
+    names: dict[str, str] = {}
+    for s in summaries:
+        stem = "".join(ch if ch.isascii() and (ch.isalnum() or ch in "-_") else "_" for ch in s.name)
+        name = f"{stem}.png"
+        while name in names.values():  # two non-ASCII names may map to one stem
+            name = f"{stem}_{len(names)}.png"
+        names[s.name] = name
+    return names
+
+
+def _intro_section(manifest: dict[str, Any], rows: list[dict[str, Any]], n_resamples: int):
+    from asrn.reporting import Section
+
+    spec = manifest["spec"]
+    n_ok = sum(r["status"] == "ok" for r in rows)
+    n_failed = len(rows) - n_ok
     intro = [
-        f"Experiment `{spec['experiment']}`, {manifest['n_cells']} cell(s) x {len(spec['seeds'])} seeds = "
-        f"{len(rows)} units: {n_ok} finished, {len(failed)} failed. asrn {manifest['asrn_version']}, "
-        f"spec digest {manifest['spec_digest'][:12]}, seeding {spec['seeding']}.",
+        f"Experiment {md_literal(spec['experiment'])}, {manifest['n_cells']} cell(s) x {len(spec['seeds'])} seeds = "
+        f"{len(rows)} units: {n_ok} finished, {n_failed} failed. asrn {md_literal(manifest['asrn_version'])}, "
+        f"spec digest {manifest['spec_digest'][:12]}, seeding {md_literal(spec['seeding'])}.",
     ]
     if spec.get("description"):
-        intro.append(spec["description"])
-    fixed = ", ".join(f"{k} = {v!r}" for k, v in spec["params"].items()) or "none (experiment defaults)"
+        intro.append(f"Description: {md_literal(spec['description'])}")
+    fixed = ", ".join(f"{k} = {md_literal(repr(v))}" for k, v in spec["params"].items()) or "none (experiment defaults)"
     varied = ", ".join(f"{k} ({len(v)} values)" for k, v in spec["grid"].items()) or "none"
     intro.append(f"Fixed parameters: {fixed}. Grid: {varied}.")
     intro.append(
@@ -293,40 +352,54 @@ def build_report(
         "over all cells, the IQM of the pooled scores with a stratified bootstrap (resampling seeds "
         "within each cell, as rliable does). Every number is in summary.csv beside this report."
     )
-    sections = [Section("Sweep", text="\n\n".join(intro))]
+    return Section("Sweep", text="\n\n".join(intro))
 
-    for s in summaries:
-        figures = []
-        stem = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in s.name)
-        if len(grid) == 1:
-            figures.append(plot_line(s, grid[0], out_dir / f"{stem}.png"))
-        elif len(grid) == 2:
-            figures.append(plot_heatmap(s, grid, out_dir / f"{stem}.png"))
-        table = []
-        for cs in s.cells:
-            row = {k: _value_text(cs.values[k]) for k in grid}
-            row["seeds"] = str(cs.n)
-            for stat, est in cs.estimates.items():
-                row[stat] = format_estimate(est)
-            table.append(row)
-        text = f"{s.label}, per cell over seeds."
-        if s.overall is not None:
-            text += f" IQM over all cells (stratified bootstrap): {format_estimate(s.overall)}."
-        if len(grid) > 2:
-            text += " Figures are drawn for grids of one or two parameters; this one has more."
-        sections.append(Section(s.name, text=text, figures=figures, table=table))
 
-    if failed:
-        shown = failed[:50]
-        more = f" (first {len(shown)} of {len(failed)})" if len(failed) > len(shown) else ""
-        sections.append(
-            Section(
-                "Failed units",
-                text=f"Units without a result{more}; `asrn sweep ... --resume` retries them.",
-                table=[{"unit": r["unit"], "error": r["error"] or ""} for r in shown],
-            )
-        )
-    return write_report(out_dir, title, sections)
+def _metric_section(s: MetricSummary, grid: list[str], owner: OutputDir, figure: str | None):
+    from asrn.reporting import Section, format_estimate
+
+    figures = []
+    if figure is not None and len(grid) == 1:
+        figures.append(plot_line(s, grid[0], owner.path / figure, owner))
+    elif figure is not None:
+        figures.append(plot_heatmap(s, grid, owner.path / figure, owner))
+    table = []
+    for cs in s.cells:
+        row = {k: _cell_text(cs.values[k]) for k in grid}
+        row["seeds"] = str(cs.n)
+        for stat, est in cs.estimates.items():
+            row[stat] = format_estimate(est)
+        table.append(row)
+    text = f"{s.label}, per cell over seeds."
+    if s.overall is not None:
+        text += f" IQM over all cells (stratified bootstrap): {format_estimate(s.overall)}."
+    if len(grid) > 2:
+        text += " Figures are drawn for grids of one or two parameters; this one has more."
+    return Section(s.name, text=text, figures=figures, table=table)
+
+
+def _cell_text(value: Any) -> str:
+    return md_literal(value) if isinstance(value, str) else _value_text(value)
+
+
+def _failed_section(failed: list[dict[str, Any]]):
+    from asrn.reporting import Section
+
+    shown = failed[:50]
+    more = f" (first {len(shown)} of {len(failed)})" if len(failed) > len(shown) else ""
+    return Section(
+        "Failed units",
+        text=f"Units without a result{more}; `asrn sweep ... --resume` retries them.",
+        table=[{"unit": md_literal(r["unit"]), "error": md_literal(r["error"] or "")} for r in shown],
+    )
+
+
+def _write_report(owner: OutputDir, title: str, sections: list) -> tuple[Path, Path]:
+    from asrn.reporting import write_report
+
+    md, html = write_report(owner.path, title, sections)
+    owner.record("report.md", "report.html")
+    return md, html
 
 
 def register(subparsers) -> None:
@@ -339,10 +412,13 @@ def register(subparsers) -> None:
     p.add_argument("dir", help="a sweep directory written by `asrn sweep`")
     p.add_argument("--out", default=None, help="where to write the report (default DIR/report)")
     p.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples per interval (default 2000)")
+    p.add_argument("--force", action="store_true", help="replace a report an earlier run wrote there")
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
-    md, html = build_report(args.dir, args.out, n_resamples=args.resamples)
-    print(f"wrote {md} and {html}")
+    from asrn._io import clean_terminal
+
+    md, html = build_report(args.dir, args.out, n_resamples=args.resamples, force=args.force)
+    print(clean_terminal(f"wrote {md} and {html}"))
     return 0

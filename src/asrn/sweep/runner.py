@@ -8,7 +8,13 @@ A sweep directory holds
   file and :func:`os.replace` the moment the unit's result arrives, so a file is either absent
   or complete;
 - ``results.csv``: the tidy table, one typed row per unit in canonical order, written when every
-  unit has a result.
+  unit has a result; the manifest then records its SHA-256 and row count, and a table that does
+  not match them is refused as damaged.
+
+Each unit file carries its unit's and its spec's identity and a SHA-256 of its content; on
+resume a file that fails any check (unreadable, edited, truncated, from another spec) counts as
+missing and its unit is rerun. The directory is an :class:`asrn._io.OutputDir`: asrn touches
+only the files it wrote there.
 
 Workers (a local process pool, or Ray tasks on any machine of a cluster) return plain data to
 the driver; only the driver writes, so a cluster needs no shared file system and nothing is
@@ -20,12 +26,18 @@ on the spec, the table equals an uninterrupted sweep's byte for byte.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import errno
+import hashlib
 import io
 import json
 import math
 import os
+import signal
+import stat
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Iterator
@@ -36,8 +48,8 @@ from typing import Any
 import numpy as np
 
 from asrn import __version__
+from asrn._io import OutputDir, UsageError, clean_terminal, csv_text, csv_untext, read_json
 from asrn.experiments.registry import get_experiment
-from asrn.scheme import read_json, write_json_atomic
 from asrn.sweep.spec import RESERVED_COLUMNS, SweepSpec, Unit, canonical_json, describe_changes, parse_spec
 
 MANIFEST_FORMAT = "asrn-sweep"
@@ -45,8 +57,12 @@ MANIFEST_VERSION = 1
 BACKENDS = ("local", "ray")
 
 
-class SweepDirError(ValueError):
+class SweepDirError(UsageError, ValueError):
     """The output directory cannot take this sweep (exists without --resume, different spec...)."""
+
+
+class SweepWriteError(RuntimeError):
+    """Writing the sweep directory failed mid-run (disk full, say); finished units are kept."""
 
 
 @dataclass(frozen=True)
@@ -132,6 +148,31 @@ def _check_result(result: Any, params: dict[str, Any]) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------------
 
 
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: end this process within a second of the driver's death, by any signal.
+
+    On Linux the kernel sends SIGKILL when the parent dies (``PR_SET_PDEATHSIG``); everywhere a
+    daemon thread polls the parent's pid as well (a worker whose parent died is re-parented, so
+    ``getppid`` changes). Without this a worker blocked on its task pipe outlives a killed
+    driver forever.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the driver died before the line above ran
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="asrn-parent-watchdog", daemon=True).start()
+
+
 def default_workers() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -158,21 +199,24 @@ def _local(experiment: str, units: list[Unit], workers: int) -> Iterator[tuple[U
     size = workers
     while remaining:
         broken = False
-        with ProcessPoolExecutor(max_workers=size, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=size, mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)
+        )
+        finished = False
+        try:
             futures = {pool.submit(execute_unit, experiment, u.params, u.seed, u.spawn_key): u for u in remaining}
-            try:
-                for fut in as_completed(futures):
-                    try:
-                        record = fut.result()
-                    except BrokenProcessPool:
-                        broken = True
-                        break
-                    unit = futures[fut]
-                    remaining.remove(unit)
-                    yield unit, record
-            finally:
-                for fut in futures:
-                    fut.cancel()
+            for fut in as_completed(futures):
+                try:
+                    record = fut.result()
+                except BrokenProcessPool:
+                    broken = True
+                    break
+                unit = futures[fut]
+                remaining.remove(unit)
+                yield unit, record
+            finished = True
+        finally:
+            _close_pool(pool, wait=finished or broken)
         if not broken:
             return
         if size > 1:
@@ -182,6 +226,22 @@ def _local(experiment: str, units: list[Unit], workers: int) -> Iterator[tuple[U
         error = "worker process died while running this unit (killed, out of memory, or a crash in native code)"
         yield culprit, {"status": "failed", "result": {}, "error": error, "traceback": "", "seconds": 0.0}
         size = workers
+
+
+def _close_pool(pool: Any, wait: bool) -> None:
+    """Shut the pool down; when the sweep stops early (an error, Ctrl-C), end its workers now
+    instead of waiting for the units they are running."""
+    if wait:
+        pool.shutdown(wait=True)
+        return
+    processes = list(getattr(pool, "_processes", {}).values())  # private, but the only handle
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.join(timeout=5)
 
 
 def _ray(
@@ -197,10 +257,7 @@ def _ray(
     started = False
     pending: dict[Any, Unit] = {}
     if not ray.is_initialized():
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        _ray_init(ray, address, workers)
         started = True
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(execute_unit)
@@ -226,6 +283,47 @@ def _ray(
             ray.shutdown()
 
 
+RAY_CONNECT_TIMEOUT = 60.0
+"""Seconds to wait for ``ray.init`` to join a cluster before giving up with a message."""
+
+
+def _ray_init(ray: Any, address: str | None, workers: int) -> None:
+    """Start a local cluster (its processes die with this one: Ray's fate sharing), or join one,
+    failing with a message instead of hanging when the address does not answer."""
+    if not address:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        return
+    shown = clean_terminal(address)
+    if address != "auto" and "://" not in address:
+        host, _, port = address.rpartition(":")
+        try:
+            import socket
+
+            socket.create_connection((host or "127.0.0.1", int(port)), timeout=10).close()
+        except (OSError, ValueError) as err:
+            raise SweepDirError(
+                f"--address {shown}: no Ray cluster answers there ({getattr(err, 'strerror', None) or err}); "
+                "start one with `ray start --head`, or leave --address out for a local one"
+            ) from None
+    outcome: dict[str, BaseException | None] = {}
+
+    def connect() -> None:
+        try:
+            ray.init(address=address, log_to_driver=False)
+            outcome["error"] = None
+        except BaseException as err:  # reported by the caller's thread
+            outcome["error"] = err
+
+    thread = threading.Thread(target=connect, name="asrn-ray-connect", daemon=True)
+    thread.start()
+    thread.join(RAY_CONNECT_TIMEOUT)
+    if "error" not in outcome:
+        raise SweepDirError(f"--address {shown}: the Ray cluster did not answer within {RAY_CONNECT_TIMEOUT:g} s")
+    if outcome["error"] is not None:
+        err = outcome["error"]
+        raise SweepDirError(f"--address {shown}: cannot join the Ray cluster: {clean_terminal(err)}") from None
+
+
 # --------------------------------------------------------------------------------------------
 # The sweep directory
 # --------------------------------------------------------------------------------------------
@@ -246,45 +344,135 @@ def _manifest(spec: SweepSpec, n_units: int) -> dict[str, Any]:
         "n_cells": spec.n_cells,
         "n_units": n_units,
         "columns": None,
+        "results": None,
     }
 
 
-def read_manifest(out: Path) -> dict[str, Any]:
+def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
+    """The checked manifest of the sweep directory ``out`` (:class:`SweepDirError` if damaged)."""
     path = Path(out) / "manifest.json"
-    if not path.is_file():
+    st = _lstat(path)
+    if st is None or not stat.S_ISREG(st.st_mode):
         raise SweepDirError(f"{os.fspath(out)!r} is not a sweep directory (no manifest.json)")
-    manifest = read_json(path, "manifest")
+    try:
+        manifest = read_json(path, "manifest")
+    except ValueError as err:
+        raise SweepDirError(str(err)) from None
     if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
         raise SweepDirError(f"{os.fspath(path)!r} is not an asrn sweep manifest")
+    if manifest.get("format_version") != MANIFEST_VERSION:
+        raise SweepDirError(
+            f"{os.fspath(path)!r} has format_version {_short(manifest.get('format_version'))}; "
+            f"this asrn reads version {MANIFEST_VERSION}"
+        )
+    problem = _manifest_problem(manifest)
+    if problem:
+        raise SweepDirError(f"{os.fspath(path)!r} is damaged: {problem}")
     return manifest
 
 
-def _prepare_dir(out: Path, spec: SweepSpec, n_units: int, resume: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise SweepDirError(f"{os.fspath(out)!r} exists and is not a directory")
-    has_manifest = (out / "manifest.json").is_file()
-    if out.is_dir() and any(out.iterdir()) and not has_manifest:
-        raise SweepDirError(f"{os.fspath(out)!r} is not empty and holds no sweep; choose another --out")
-    if has_manifest:
+_MANIFEST_TYPES = {"spec": dict, "spec_digest": str, "asrn_version": str, "n_cells": int, "n_units": int}
+_SPEC_TYPES = {"experiment": str, "name": str, "description": str, "seeding": str, "params": dict, "grid": dict}
+_COLUMN_TYPES = ("int", "float", "bool", "str")
+
+
+def _manifest_problem(m: dict[str, Any]) -> str:
+    """What is wrong with a manifest's structure, or ``""``."""
+    for key, tp in _MANIFEST_TYPES.items():
+        if not isinstance(m.get(key), tp) or isinstance(m.get(key), bool):
+            return f"{key} is missing or not a {tp.__name__}"
+    spec = m["spec"]
+    for key, tp in _SPEC_TYPES.items():
+        if not isinstance(spec.get(key), tp):
+            return f"spec.{key} is missing or not a {tp.__name__}"
+    seeds = spec.get("seeds")
+    if not isinstance(seeds, list) or not seeds or not all(_is_int(s) for s in seeds):
+        return "spec.seeds is not a list of integers"
+    if not all(isinstance(v, list) and v for v in spec["grid"].values()):
+        return "spec.grid holds an axis that is not a list of values"
+    try:
+        digest = hashlib.sha256(canonical_json(spec).encode()).hexdigest()
+    except (TypeError, ValueError):
+        return "the spec holds values JSON cannot hold"
+    if digest != m["spec_digest"]:
+        return "the spec does not match spec_digest (edited?)"
+    if m["n_cells"] != math.prod(len(v) for v in spec["grid"].values()) or m["n_units"] != m["n_cells"] * len(seeds):
+        return "n_cells or n_units disagrees with the spec"
+    columns = m.get("columns")
+    if columns is not None and not (
+        isinstance(columns, dict) and all(isinstance(k, str) and v in _COLUMN_TYPES for k, v in columns.items())
+    ):
+        return "columns is not a mapping of column names to int, float, bool or str"
+    results = m.get("results")
+    if results is not None and not (
+        isinstance(results, dict) and isinstance(results.get("sha256"), str) and _is_int(results.get("rows"))
+    ):
+        return "results is not a mapping with sha256 and rows"
+    return ""
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _lstat(path: Path) -> os.stat_result | None:
+    try:
+        return path.lstat()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+
+
+def check_out_dir(out: str | os.PathLike[str] | None, spec: SweepSpec, resume: bool) -> bool:
+    """Check, writing nothing, that ``out`` can take this sweep; ``True`` when it holds one to resume."""
+    if out is None or os.fspath(out).strip() == "":
+        raise SweepDirError("--out: empty path; name the sweep directory")
+    path = Path(out)
+    shown = repr(os.fspath(out))
+    if path.exists() and not path.is_dir():
+        raise SweepDirError(f"{shown} exists and is not a directory")
+    if _lstat(path / "manifest.json") is not None:
         if not resume:
-            raise SweepDirError(
-                f"{os.fspath(out)!r} already holds a sweep; pass --resume to continue it, or choose another --out"
-            )
-        old = read_manifest(out)
+            raise SweepDirError(f"{shown} already holds a sweep; pass --resume to continue it, or choose another --out")
+        old = read_manifest(path)
         changes = describe_changes(old["spec"], spec.to_dict())
         if changes:
             raise SweepDirError(
-                f"{os.fspath(out)!r} holds a sweep of a different spec, refusing to resume; changed: "
-                + "; ".join(changes)
+                f"{shown} holds a sweep of a different spec, refusing to resume; changed: " + "; ".join(changes)
             )
+        return True
+    if path.is_dir() and any(path.iterdir()):
+        raise SweepDirError(f"{shown} is not empty and holds no sweep; choose another --out")
+    return False
+
+
+_SWEEP_FILES = ("manifest.json", "results.csv", ".lock")
+
+
+def _prepare_dir(out: Path, spec: SweepSpec, n_units: int, resume: bool) -> OutputDir:
+    if check_out_dir(out, spec, resume):
+        old = read_manifest(out)
         if old.get("asrn_version") != __version__:
             print(
-                f"warning: this sweep was started with asrn {old.get('asrn_version')}, resuming with {__version__}",
+                f"warning: this sweep was started with asrn {clean_terminal(old['asrn_version'])}, "
+                f"resuming with {__version__}",
                 file=sys.stderr,
             )
-        return
-    (out / "units").mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "manifest.json", _manifest(spec, n_units))
+        owner = OutputDir(out, force=True)
+        if _lstat(out / ".asrn-written.json") is None:
+            # A sweep directory from before asrn kept its list of written files: the manifest
+            # is asrn's, and so are the table and the lock beside it.
+            owner.record(*(name for name in _SWEEP_FILES if (out / name).is_file()))
+        owner.own_tree("units")
+        return owner
+    owner = OutputDir(out)
+    owner.write_json("manifest.json", _manifest(spec, n_units))  # first: it marks the folder a sweep's
+    owner.own_tree("units")
+    return owner
 
 
 def _clean_temporaries(units_dir: Path) -> int:
@@ -292,47 +480,95 @@ def _clean_temporaries(units_dir: Path) -> int:
     # so the unit counts as not finished.
     removed = 0
     for tmp in units_dir.glob(".*.tmp*"):
-        tmp.unlink(missing_ok=True)
-        removed += 1
+        if tmp.is_file() and not tmp.is_symlink():
+            tmp.unlink(missing_ok=True)
+            removed += 1
     return removed
 
 
-def _load_finished(units_dir: Path, units: list[Unit], experiment: str) -> dict[str, dict[str, Any]]:
+MAX_UNIT_BYTES = 16 * 1024 * 1024
+
+
+def _load_finished(units_dir: Path, units: list[Unit], spec: SweepSpec) -> dict[str, dict[str, Any]]:
+    """The unit files that pass every check; anything else counts as missing (its unit reruns).
+
+    Something other than a plain file where a unit file is due (a folder, a link) is refused:
+    asrn did not write it and will not replace it.
+    """
     records = {}
+    digest = spec.digest()
     for unit in units:
         path = units_dir / f"{unit.uid}.json"
-        if not path.is_file():
+        st = _lstat(path)
+        if st is None:
+            continue
+        if not stat.S_ISREG(st.st_mode):
+            kind = "folder" if stat.S_ISDIR(st.st_mode) else "link" if stat.S_ISLNK(st.st_mode) else "special file"
+            raise SweepDirError(
+                f"{os.fspath(path)!r} is a {kind}, not a unit file asrn wrote; move it away, then resume"
+            )
+        if st.st_size > MAX_UNIT_BYTES:
             continue
         try:
             record = read_json(path, "unit")
         except ValueError:
-            path.unlink()  # unreadable: rerun it
             continue
-        if (
-            isinstance(record, dict)
-            and record.get("uid") == unit.uid
-            and record.get("experiment") == experiment
-            and record.get("seed") == unit.seed
-            and canonical_json(record.get("params")) == canonical_json(unit.params)
-        ):
+        if _unit_ok(record, unit, spec.experiment, digest):
             records[unit.uid] = record
     return records
 
 
+def _unit_digest(record: dict[str, Any]) -> str:
+    body = {k: v for k, v in record.items() if k != "digest"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _unit_ok(record: Any, unit: Unit, experiment: str, spec_digest: str) -> bool:
+    """Whether a unit file holds this unit's record, whole and unedited."""
+    if not isinstance(record, dict) or record.get("digest") != _unit_digest(record):
+        return False
+    same = (
+        record.get("uid") == unit.uid
+        and record.get("experiment") == experiment
+        and record.get("spec_digest") == spec_digest
+        and record.get("seed") == unit.seed
+        and record.get("cell") == unit.cell
+        and record.get("status") in ("ok", "failed")
+        and isinstance(record.get("error"), str)
+    )
+    if not same:
+        return False
+    try:
+        if canonical_json(record.get("params")) != canonical_json(unit.params):
+            return False
+    except (TypeError, ValueError):
+        return False
+    result = record.get("result")
+    return isinstance(result, dict) and all(
+        isinstance(k, str) and k.isidentifier() and isinstance(v, bool | int | float | str) for k, v in result.items()
+    )
+
+
 def _write_unit(path: Path, record: dict[str, Any]) -> None:
-    # Temporary file + os.replace: a killed driver leaves either no file or a complete one. No
-    # fsync (it would cost more than a small unit's run): after a power cut a unit file may be
-    # empty, which _load_finished finds unreadable, deletes and reruns.
+    # Temporary file + os.replace: a killed driver leaves either no file or a complete one, and
+    # a failed write (a full disk) leaves no temporary behind. No fsync (it would cost more than
+    # a small unit's run): after a power cut a unit file may be empty or cut short, which fails
+    # its digest, so the unit reruns.
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(record, fh, indent=1)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(record, fh, indent=1)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
 
 
-def _unit_record(experiment: str, unit: Unit, outcome: dict[str, Any]) -> dict[str, Any]:
-    return {
+def _unit_record(spec: SweepSpec, unit: Unit, outcome: dict[str, Any]) -> dict[str, Any]:
+    record = {
         "uid": unit.uid,
-        "experiment": experiment,
+        "experiment": spec.experiment,
+        "spec_digest": spec.digest(),
         "cell": unit.cell,
         "seed": unit.seed,
         "spawn_key": list(unit.spawn_key),
@@ -344,6 +580,8 @@ def _unit_record(experiment: str, unit: Unit, outcome: dict[str, Any]) -> dict[s
         "seconds": outcome.get("seconds", 0.0),
         "asrn_version": __version__,
     }
+    record["digest"] = _unit_digest(record)
+    return record
 
 
 # --------------------------------------------------------------------------------------------
@@ -361,7 +599,7 @@ def _type_name(value: Any) -> str:
     return "str"
 
 
-def _format(value: Any) -> str:
+def _format(value: Any, tp: str) -> str:
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -369,7 +607,8 @@ def _format(value: Any) -> str:
     if isinstance(value, float):
         # repr round-trips a float exactly, so the table is as precise as the unit file.
         return repr(value)
-    return str(value)
+    # A text cell a spreadsheet would run as a formula gets a leading quote (read_results drops it).
+    return csv_text(str(value)) if tp == "str" else str(value)
 
 
 def build_table(spec: SweepSpec, units: list[Unit], records: dict[str, dict[str, Any]]) -> tuple[str, dict[str, str]]:
@@ -396,7 +635,7 @@ def build_table(spec: SweepSpec, units: list[Unit], records: dict[str, dict[str,
         row.update({k: unit.params[k] for k in spec.grid})
         for key, value in rec["result"].items():
             row[key] = float(value) if types[key] == "float" and not isinstance(value, bool) else value
-        writer.writerow([_format(row.get(c)) for c in columns])
+        writer.writerow([_format(row.get(c), types[c]) for c in columns])
     return buf.getvalue(), types
 
 
@@ -408,29 +647,70 @@ def _parse(text: str, tp: str) -> Any:
     if tp == "float":
         return float(text)
     if tp == "bool":
+        if text not in ("true", "false"):
+            raise ValueError(text)
         return text == "true"
-    return text
+    return csv_untext(text)
+
+
+MAX_TABLE_BYTES = 1 << 30
 
 
 def read_results(out: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], dict[str, str]]:
-    """The rows of ``out/results.csv`` with typed values (``None`` where empty), and the types."""
+    """The rows of ``out/results.csv`` with typed values (``None`` where empty), and the types.
+
+    The table is checked against the manifest (its columns, row count and SHA-256): a table cut
+    short, edited or from another sweep is refused, and a cell its column's type cannot hold is
+    named by row and column.
+    """
     out = Path(out)
     manifest = read_manifest(out)
-    types = manifest.get("columns")
-    if not types or not (out / "results.csv").is_file():
+    types, expected = manifest.get("columns"), manifest.get("results")
+    path = out / "results.csv"
+    st = _lstat(path)
+    if not types or expected is None or st is None or not stat.S_ISREG(st.st_mode):
         raise SweepDirError(f"{os.fspath(out)!r} has no results table yet; finish the sweep with --resume")
-    with open(out / "results.csv", newline="", encoding="utf-8") as fh:
-        rows = [{k: _parse(v, types.get(k, "str")) for k, v in row.items()} for row in csv.DictReader(fh)]
+    if st.st_size > MAX_TABLE_BYTES:
+        raise SweepDirError(f"{os.fspath(path)!r} is larger than any table this sweep writes")
+    data = path.read_bytes()
+    rows = _parse_table(path, data, types)
+    if len(rows) != expected["rows"] or hashlib.sha256(data).hexdigest() != expected["sha256"]:
+        raise SweepDirError(
+            f"{os.fspath(path)!r} does not match the manifest ({len(rows)} rows, {expected['rows']} expected, or "
+            "different content): it was cut short or edited; move it away and run the sweep with --resume to "
+            "rebuild it from the unit files"
+        )
     return rows, types
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8", newline="") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+def _parse_table(path: Path, data: bytes, types: dict[str, str]) -> list[dict[str, Any]]:
+    shown = repr(os.fspath(path))
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise SweepDirError(f"{shown} is not UTF-8 text (byte {err.start})") from None
+    try:
+        reader = csv.reader(io.StringIO(text, newline=""))
+        header = next(reader, None)
+        if header != list(types):
+            raise SweepDirError(f"{shown}: its header does not match the manifest's columns")
+        rows = []
+        for i, cells in enumerate(reader, start=2):
+            if len(cells) != len(header):
+                raise SweepDirError(f"{shown}, row {i}: {len(cells)} cells, {len(header)} expected")
+            row = {}
+            for column, cell in zip(header, cells, strict=True):
+                try:
+                    row[column] = _parse(cell, types[column])
+                except ValueError:
+                    raise SweepDirError(
+                        f"{shown}, row {i}, column {clean_terminal(column)!r}: {clean_terminal(_short(cell))} "
+                        f"is not a {types[column]}"
+                    ) from None
+            rows.append(row)
+    except csv.Error as err:
+        raise SweepDirError(f"{shown} is not a readable CSV table: {err}") from None
+    return rows
 
 
 # --------------------------------------------------------------------------------------------
@@ -451,32 +731,47 @@ def run_sweep(
 
     ``workers``: processes (local) or CPUs of a local Ray cluster; default all cores. ``address``
     joins an existing Ray cluster instead (``workers`` is then ignored). A Ray session already
-    initialised in this process is used as it is.
+    initialised in this process is used as it is. A write that fails mid-run (a full disk) raises
+    :class:`SweepWriteError`; every unit finished before it is kept for ``resume=True``.
     """
     if not isinstance(spec, SweepSpec):
         spec = parse_spec(spec)
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}")
-    if workers is None:
-        workers = default_workers()
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if address is not None and backend != "ray":
-        raise ValueError("--address is for --backend ray")
+    check_run_options(workers, backend, address)
+    workers = default_workers() if workers is None else workers
     start = time.perf_counter()
+    if out is None or os.fspath(out).strip() == "":
+        raise SweepDirError("--out: empty path; name the sweep directory")
     out = Path(out)
     units = spec.units()
-    _prepare_dir(out, spec, len(units), resume)
-    lock = _lock(out)
+    owner = _prepare_dir(out, spec, len(units), resume)
+    lock = _lock(owner)
     try:
-        return _run_locked(spec, out, units, workers, backend, address, progress, start)
+        return _run_locked(spec, owner, units, workers, backend, address, progress, start)
     finally:
         lock.close()
 
 
-def _lock(out: Path):
-    """Hold an exclusive lock on ``out`` until the returned file is closed (or the process dies)."""
-    fh = open(out / ".lock", "a")  # held open for the whole sweep
+def check_run_options(workers: Any, backend: str, address: str | None) -> None:
+    """Refuse a bad ``workers``, ``backend`` or ``address`` before anything runs."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {_short(backend)}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be an integer >= 1, got {_short(workers)}")
+    if address is not None and backend != "ray":
+        raise ValueError("--address is for --backend ray")
+    if address is not None and not address.strip():
+        raise ValueError("--address: empty; give HOST:PORT or auto")
+
+
+def _lock(owner: OutputDir):
+    """Hold an exclusive lock on the sweep directory until the returned file is closed (or the
+    process dies)."""
+    path = owner.path / ".lock"
+    st = _lstat(path)
+    if st is None or not (stat.S_ISREG(st.st_mode) and st.st_size == 0):
+        owner.claim(".lock")  # an empty lock left by a killed driver is reused as it is
+    fh = open(path, "a")  # held open for the whole sweep, never written to
+    owner.record(".lock")
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX: no protection against two drivers
@@ -485,13 +780,13 @@ def _lock(out: Path):
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as err:
         fh.close()
-        raise SweepDirError(f"another sweep is running in {os.fspath(out)!r}") from err
+        raise SweepDirError(f"another sweep is running in {os.fspath(owner.path)!r}") from err
     return fh
 
 
 def _run_locked(
     spec: SweepSpec,
-    out: Path,
+    owner: OutputDir,
     units: list[Unit],
     workers: int,
     backend: str,
@@ -499,49 +794,85 @@ def _run_locked(
     progress: bool,
     start: float,
 ) -> SweepSummary:
-    units_dir = out / "units"
-    units_dir.mkdir(exist_ok=True)
+    out = owner.path
+    units_dir = owner.own_tree("units")
     _clean_temporaries(units_dir)
-    records = _load_finished(units_dir, units, spec.experiment)
+    records = _load_finished(units_dir, units, spec)
     reused = {uid for uid, rec in records.items() if rec["status"] == "ok"}
     todo = [u for u in units if u.uid not in reused]
-
-    failed = 0
     if todo:
         # A table from an earlier pass would no longer describe the unit files.
-        (out / "results.csv").unlink(missing_ok=True)
-        if backend == "local":
-            runner = _local(spec.experiment, todo, min(workers, len(todo)))
-        else:
-            runner = _ray(spec.experiment, todo, workers, address)
-        bar = _progress(len(units), len(reused), progress, spec)
-        try:
-            for unit, outcome in runner:
-                record = _unit_record(spec.experiment, unit, outcome)
-                _write_unit(units_dir / f"{unit.uid}.json", record)
-                records[unit.uid] = record
-                if record["status"] != "ok":
-                    failed += 1
-                    bar.write(f"unit {unit.uid} failed: {record['error']}")
-                bar.update(1)
-                bar.set_postfix(failed=failed, refresh=False)
-        finally:
-            runner.close()
-            bar.close()
+        manifest = read_manifest(out)
+        if manifest.get("results") is not None or (out / "results.csv").exists():
+            manifest["columns"], manifest["results"] = None, None
+            owner.write_json("manifest.json", manifest)
+            owner.remove("results.csv")
+        _run_units(spec, units_dir, units, todo, len(reused), records, workers, backend, address, progress)
 
     text, types = build_table(spec, units, records)
-    _write_text_atomic(out / "results.csv", text)
-    manifest = read_manifest(out)
-    manifest["columns"] = types
-    write_json_atomic(out / "manifest.json", manifest)
+    try:
+        owner.write_text("results.csv", text)
+        manifest = read_manifest(out)
+        manifest["columns"] = types
+        manifest["results"] = {"sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(), "rows": len(units)}
+        owner.write_json("manifest.json", manifest)
+    except OSError as err:
+        raise SweepWriteError(_write_failure(err, out / "results.csv", len(units))) from None
     n_failed = sum(1 for u in units if records[u.uid]["status"] != "ok")
     return SweepSummary(len(units), len(reused), len(todo), n_failed, time.perf_counter() - start, out / "results.csv")
+
+
+def _run_units(
+    spec: SweepSpec,
+    units_dir: Path,
+    units: list[Unit],
+    todo: list[Unit],
+    n_reused: int,
+    records: dict[str, dict[str, Any]],
+    workers: int,
+    backend: str,
+    address: str | None,
+    progress: bool,
+) -> None:
+    """Run ``todo``, writing each unit's file the moment its result arrives."""
+    if backend == "local":
+        runner = _local(spec.experiment, todo, min(workers, len(todo)))
+    else:
+        runner = _ray(spec.experiment, todo, workers, address)
+    bar = _progress(len(units), n_reused, progress, spec)
+    failed = 0
+    try:
+        for unit, outcome in runner:
+            record = _unit_record(spec, unit, outcome)
+            path = units_dir / f"{unit.uid}.json"
+            try:
+                _write_unit(path, record)
+            except OSError as err:
+                kept = sum(1 for r in records.values() if r["status"] == "ok")
+                raise SweepWriteError(_write_failure(err, path, kept)) from None
+            records[unit.uid] = record
+            if record["status"] != "ok":
+                failed += 1
+                bar.write(clean_terminal(f"unit {unit.uid} failed: {record['error']}"))
+            bar.update(1)
+            bar.set_postfix(failed=failed, refresh=False)
+    finally:
+        runner.close()
+        bar.close()
+
+
+def _write_failure(err: OSError, path: Path, kept: int) -> str:
+    reason = "the disk is full" if err.errno in (errno.ENOSPC, errno.EDQUOT) else (err.strerror or str(err))
+    return (
+        f"cannot write {clean_terminal(os.fspath(path))!r}: {reason}; the units finished so far are kept "
+        f"({kept} with a result): make room, then rerun with --resume"
+    )
 
 
 def _progress(total: int, done: int, enabled: bool, spec: SweepSpec):
     from tqdm import tqdm
 
-    label = spec.name or spec.experiment
+    label = clean_terminal(spec.name or spec.experiment)[:60]
     return tqdm(
         total=total,
         initial=done,

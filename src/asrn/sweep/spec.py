@@ -19,8 +19,10 @@ registered experiment it names)::
 
 Every field is checked before anything runs: an unknown top-level key, experiment or parameter,
 a value of the wrong type, an empty grid axis, a parameter both fixed and varied, duplicate
-seeds, and any cell the experiment's parameters class refuses raise :class:`ValueError` naming
-the field.
+seeds, a seed outside ``[0, 2**63)``, and any cell the experiment's parameters class refuses
+raise :class:`ValueError` naming the field. The number of units (cells times seeds) is counted
+from the spec's numbers before any list is built: more than ``max_units`` (default
+:data:`MAX_UNITS`, ``asrn sweep --max-units``) is refused, naming the fields that multiply up.
 
 Seeding: with ``"common"`` a unit gets its seed as it is, so the cells of one seed share their
 random numbers (common random numbers, which sharpen comparisons between cells), and a unit is
@@ -42,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from asrn._validate import SEED_LIMIT, check_seed
 from asrn.experiments.registry import Experiment, get_experiment
 
 if sys.version_info >= (3, 11):
@@ -54,6 +57,9 @@ TOP_LEVEL = ("experiment", "name", "description", "seeds", "seeding", "params", 
 RESERVED_COLUMNS = ("unit", "cell", "seed", "status", "error")
 """Columns every results table has; no parameter or result may take these names."""
 MAX_LINSPACE = 100_000
+MAX_UNITS = 100_000
+"""Default limit on a sweep's units (cells x seeds): a spec of a few lines can name 10^15 of them."""
+MAX_SPEC_BYTES = 4 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -144,19 +150,30 @@ def _cell_key(params: dict[str, Any]) -> tuple[int, ...]:
 # --------------------------------------------------------------------------------------------
 
 
-def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
-    """Read and validate a TOML spec file."""
+def load_spec(path: str | os.PathLike[str], max_units: int = MAX_UNITS) -> SweepSpec:
+    """Read and validate a TOML spec file (UTF-8 text of at most 4 MiB)."""
+    shown = repr(os.fspath(path))
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"spec {os.fspath(path)!r} is not valid TOML: {err}") from err
+            raw = fh.read(MAX_SPEC_BYTES + 1)
     except OSError as err:
-        raise ValueError(f"cannot read spec {os.fspath(path)!r}: {err.strerror}") from err
-    return parse_spec(data)
+        raise ValueError(f"cannot read spec {shown}: {err.strerror or err}") from None
+    if len(raw) > MAX_SPEC_BYTES:
+        raise ValueError(f"spec {shown} is larger than {MAX_SPEC_BYTES // (1024 * 1024)} MiB; a spec is a few lines")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(f"spec {shown} is not UTF-8 text (byte {err.start}); is it a binary file?") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"spec {shown} is not valid TOML: {err}") from None
+    except RecursionError:
+        raise ValueError(f"spec {shown} is nested too deeply") from None
+    return parse_spec(data, max_units=max_units)
 
 
-def parse_spec(data: dict[str, Any]) -> SweepSpec:
+def parse_spec(data: dict[str, Any], max_units: int = MAX_UNITS) -> SweepSpec:
     """Validate a spec given as a dict (parsed TOML, or a manifest's copy)."""
     if not isinstance(data, dict):
         raise ValueError(f"spec must be a table, got {type(data).__name__}")
@@ -167,7 +184,7 @@ def parse_spec(data: dict[str, Any]) -> SweepSpec:
         raise ValueError("experiment: missing (the name of a registered experiment)")
     name = data["experiment"]
     if not isinstance(name, str):
-        raise ValueError(f"experiment: must be a string, got {name!r}")
+        raise ValueError(f"experiment: must be a string, got {_short(name)}")
     try:
         exp = get_experiment(name)
     except ValueError as err:
@@ -178,7 +195,9 @@ def parse_spec(data: dict[str, Any]) -> SweepSpec:
     description = _string(data, "description", default="")
     seeding = data.get("seeding", "common")
     if seeding not in SEEDINGS:
-        raise ValueError(f"seeding: must be one of {', '.join(map(repr, SEEDINGS))}, got {seeding!r}")
+        raise ValueError(f"seeding: must be one of {', '.join(map(repr, SEEDINGS))}, got {_short(seeding)}")
+    grid_in = _table(data, "grid")
+    _check_size(data.get("seeds"), grid_in, max_units)
     seeds = _seeds(data.get("seeds"))
 
     params_in = _table(data, "params")
@@ -186,7 +205,6 @@ def parse_spec(data: dict[str, Any]) -> SweepSpec:
     for key, value in params_in.items():
         params[key] = _typed(exp, types, f"params.{key}", key, value)
 
-    grid_in = _table(data, "grid")
     grid: dict[str, list[Any]] = {}
     for key, spec in grid_in.items():
         field = f"grid.{key}"
@@ -195,7 +213,7 @@ def parse_spec(data: dict[str, Any]) -> SweepSpec:
         values = _grid_values(field, spec)
         typed = [_typed(exp, types, field, key, v) for v in values]
         if len(set(map(canonical_json, typed))) != len(typed):
-            raise ValueError(f"{field}: duplicate values in {typed!r}")
+            raise ValueError(f"{field}: duplicate values in {_short(typed)}")
         grid[key] = typed
 
     spec = SweepSpec(name, title, description, params, grid, seeds, seeding)
@@ -206,15 +224,39 @@ def parse_spec(data: dict[str, Any]) -> SweepSpec:
 def _string(data: dict[str, Any], key: str, default: str) -> str:
     value = data.get(key, default)
     if not isinstance(value, str):
-        raise ValueError(f"{key}: must be a string, got {value!r}")
+        raise ValueError(f"{key}: must be a string, got {_short(value)}")
     return value
 
 
 def _table(data: dict[str, Any], key: str) -> dict[str, Any]:
     value = data.get(key, {})
     if not isinstance(value, dict):
-        raise ValueError(f"{key}: must be a table, got {value!r}")
+        raise ValueError(f"{key}: must be a table, got {_short(value)}")
     return value
+
+
+def _check_size(seeds: Any, grid: dict[str, Any], max_units: int) -> None:
+    """Refuse more than ``max_units`` units, counted from the spec's numbers alone."""
+    factors = []
+    if isinstance(seeds, dict) and _is_int(seeds.get("count")):
+        factors.append(("seeds.count", seeds["count"]))
+    elif isinstance(seeds, list):
+        factors.append(("seeds", len(seeds)))
+    for key, axis in grid.items():
+        if isinstance(axis, dict) and _is_int(axis.get("num")):
+            factors.append((f"grid.{key}.num", axis["num"]))
+        elif isinstance(axis, list):
+            factors.append((f"grid.{key}", len(axis)))
+    total = 1
+    for _, n in factors:
+        total *= max(int(n), 0)
+    if total > max_units:
+        parts = " x ".join(f"{name} ({n})" for name, n in factors if n != 1)
+        raise ValueError(f"{parts} = {total} units, more than the limit of {max_units} (raise it with --max-units N)")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def _seeds(value: Any) -> list[int]:
@@ -227,17 +269,22 @@ def _seeds(value: Any) -> list[int]:
         start, count = value.get("start", 0), value["count"]
         for k, v in (("start", start), ("count", count)):
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if k == "count" else 0):
-                raise ValueError(f"seeds.{k}: must be an integer >= {1 if k == 'count' else 0}, got {v!r}")
+                raise ValueError(f"seeds.{k}: must be an integer >= {1 if k == 'count' else 0}, got {_short(v)}")
+        if start + count > SEED_LIMIT:
+            raise ValueError(
+                f"seeds: start + count must be at most 2**63 (seeds are in [0, 2**63)), got {start + count}"
+            )
         return list(range(start, start + count))
     if not isinstance(value, list):
-        raise ValueError(f"seeds: must be a list of non-negative integers or a table, got {value!r}")
+        raise ValueError(f"seeds: must be a list of non-negative integers or a table, got {_short(value)}")
     if not value:
         raise ValueError("seeds: empty; give at least one seed")
     for s in value:
         if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise ValueError(f"seeds: every seed must be a non-negative integer, got {s!r}")
+            raise ValueError(f"seeds: every seed must be a non-negative integer, got {_short(s)}")
+        check_seed(s, "seeds: every seed")
     if len(set(value)) != len(value):
-        raise ValueError(f"seeds: duplicate seeds in {value!r}")
+        raise ValueError(f"seeds: duplicate seeds in {_short(value)}")
     return list(value)
 
 
@@ -247,10 +294,10 @@ def _grid_values(field: str, spec: Any) -> list[Any]:
             raise ValueError(f"{field}: a range table takes exactly start, stop, num; got keys {sorted(spec)}")
         num = spec["num"]
         if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= MAX_LINSPACE:
-            raise ValueError(f"{field}.num: must be an integer in [1, {MAX_LINSPACE}], got {num!r}")
+            raise ValueError(f"{field}.num: must be an integer in [1, {MAX_LINSPACE}], got {_short(num)}")
         for k in ("start", "stop"):
             if isinstance(spec[k], bool) or not isinstance(spec[k], int | float):
-                raise ValueError(f"{field}.{k}: must be a number, got {spec[k]!r}")
+                raise ValueError(f"{field}.{k}: must be a number, got {_short(spec[k])}")
         pts = np.linspace(spec["start"], spec["stop"], num)
         # Rounded so that 0.2 * 3 reads 0.6 in the table, not 0.6000000000000001.
         values: list[Any] = [round(float(p), 10) for p in pts]
@@ -258,7 +305,7 @@ def _grid_values(field: str, spec: Any) -> list[Any]:
             values = [int(v) for v in values]
         return values
     if not isinstance(spec, list):
-        raise ValueError(f"{field}: must be a list of values or {{ start, stop, num }}, got {spec!r}")
+        raise ValueError(f"{field}: must be a list of values or {{ start, stop, num }}, got {_short(spec)}")
     if not spec:
         raise ValueError(f"{field}: empty grid axis; give at least one value")
     return spec
@@ -272,9 +319,11 @@ def _typed(exp: Experiment, types: dict[str, type], field: str, key: str, value:
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
         value, ok = float(value), True
     if not ok:
-        raise ValueError(f"{field}: must be of type {tp.__name__}, got {value!r} ({type(value).__name__})")
+        raise ValueError(f"{field}: must be of type {tp.__name__}, got {_short(value)} ({type(value).__name__})")
     if tp is float and not np.isfinite(value):
-        raise ValueError(f"{field}: must be finite, got {value!r}")
+        raise ValueError(f"{field}: must be finite, got {_short(value)}")
+    if tp is int and not -(2**63) <= value < 2**63:
+        raise ValueError(f"{field}: must be a 64-bit integer, got {_short(value)}")
     return value
 
 
@@ -289,7 +338,7 @@ def _check_cells(exp: Experiment, spec: SweepSpec) -> None:
         try:
             exp.make_params({**base, **cell})
         except (ValueError, TypeError) as err:
-            where = ", ".join(f"{k}={v!r}" for k, v in cell.items()) or "base parameters"
+            where = ", ".join(f"{k}={_short(v)}" for k, v in cell.items()) or "base parameters"
             raise ValueError(f"params: invalid in cell ({where}): {err}") from err
 
 
@@ -298,7 +347,7 @@ def describe_changes(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     changes = []
     for key in ("experiment", "name", "description", "seeding"):
         if old.get(key) != new.get(key):
-            changes.append(f"{key}: {old.get(key)!r} -> {new.get(key)!r}")
+            changes.append(f"{key}: {_short(old.get(key))} -> {_short(new.get(key))}")
     for section in ("params", "grid"):
         a, b = old.get(section, {}), new.get(section, {})
         for k in a:
