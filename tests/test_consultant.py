@@ -214,3 +214,23 @@ def test_matched_sigma_record_uses_every_asrn_run():
     rows = [{"asrn_noised": 100, "asrn_noise_var_sum": 400.0}, {"asrn_noised": 300, "asrn_noise_var_sum": 0.0}]
     assert matched_sigma(rows) == pytest.approx(1.0)  # sqrt(400 / 400)
     assert replace(ConsultantConfig(), matched_sigma=1.0).matched_sigma == 1.0
+
+
+def test_the_qrdqn_td_probe_leaves_the_learner_untouched():
+    # The probe draws its batch with a generator of its own: QR-DQN learns exactly as it does unobserved.
+    import torch as th
+
+    from asrn.experiments.consultant.recorder import TDCurveRecorder
+    from asrn.experiments.consultant.run import build_model
+
+    config = ConsultantConfig(smoke=True)
+    recorder = TDCurveRecorder(config.steps, config.curve_points, continuous=False, probe_seed=5)
+    # (SB3 seeds the global generators when a model is built: build each just before it learns.)
+    watched = build_model(config, "qrdqn", 0)
+    watched.learn(config.steps, callback=recorder)
+    alone = build_model(config, "qrdqn", 0)
+    alone.learn(config.steps)
+    for a, b in zip(watched.policy.parameters(), alone.policy.parameters(), strict=True):
+        assert th.equal(a, b)
+    curves = recorder.curves()
+    assert np.isfinite(curves[:, -1]).all() and (curves[:, -1] >= 0).all()
