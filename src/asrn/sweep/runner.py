@@ -50,6 +50,7 @@ import numpy as np
 from asrn import __version__
 from asrn._io import OutputDir, UsageError, clean_terminal, csv_text, csv_untext, read_json
 from asrn.experiments.registry import get_experiment
+from asrn.sweep import _reaper
 from asrn.sweep.spec import RESERVED_COLUMNS, SweepSpec, Unit, canonical_json, describe_changes, parse_spec
 
 MANIFEST_FORMAT = "asrn-sweep"
@@ -255,9 +256,10 @@ def _ray(
     # No usage reports leave the machine.
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     started = False
+    reaper = None
     pending: dict[Any, Unit] = {}
     if not ray.is_initialized():
-        _ray_init(ray, address, workers)
+        reaper = _ray_init(ray, address, workers)
         started = True
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(execute_unit)
@@ -281,30 +283,44 @@ def _ray(
             ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
+        _reaper.stop(reaper)
 
 
 RAY_CONNECT_TIMEOUT = 60.0
 """Seconds to wait for ``ray.init`` to join a cluster before giving up with a message."""
 
 
-def _ray_init(ray: Any, address: str | None, workers: int) -> None:
-    """Start a local cluster (its processes die with this one: Ray's fate sharing), or join one,
-    failing with a message instead of hanging when the address does not answer."""
-    if not address:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+def check_address(address: str | None) -> None:
+    """Refuse at once a ``HOST:PORT`` where nothing listens (``ray.init`` would retry for minutes)."""
+    if not address or address == "auto" or "://" in address:
         return
-    shown = clean_terminal(address)
-    if address != "auto" and "://" not in address:
-        host, _, port = address.rpartition(":")
-        try:
-            import socket
+    host, _, port = address.rpartition(":")
+    try:
+        import socket
 
-            socket.create_connection((host or "127.0.0.1", int(port)), timeout=10).close()
-        except (OSError, ValueError) as err:
-            raise SweepDirError(
-                f"--address {shown}: no Ray cluster answers there ({getattr(err, 'strerror', None) or err}); "
-                "start one with `ray start --head`, or leave --address out for a local one"
-            ) from None
+        socket.create_connection((host or "127.0.0.1", int(port)), timeout=10).close()
+    except (OSError, ValueError) as err:
+        raise SweepDirError(
+            f"--address {clean_terminal(address)}: no Ray cluster answers there "
+            f"({getattr(err, 'strerror', None) or clean_terminal(err)}); start one with `ray start --head`, "
+            "or leave --address out for a local one"
+        ) from None
+
+
+def _ray_init(ray: Any, address: str | None, workers: int) -> Any:
+    """Start a local cluster whose processes die with this one (returns the watchdog that sees to
+    it, :mod:`asrn.sweep._reaper`), or join one, failing with a message instead of hanging when
+    the address does not answer."""
+    if not address:
+        reaper = _reaper.start()
+        try:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        except BaseException:
+            _reaper.stop(reaper)
+            raise
+        return reaper
+    shown = clean_terminal(address)
+    check_address(address)
     outcome: dict[str, BaseException | None] = {}
 
     def connect() -> None:
@@ -322,6 +338,7 @@ def _ray_init(ray: Any, address: str | None, workers: int) -> None:
     if outcome["error"] is not None:
         err = outcome["error"]
         raise SweepDirError(f"--address {shown}: cannot join the Ray cluster: {clean_terminal(err)}") from None
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -743,6 +760,8 @@ def run_sweep(
         raise SweepDirError("--out: empty path; name the sweep directory")
     out = Path(out)
     units = spec.units()
+    if backend == "ray":
+        check_address(address)
     owner = _prepare_dir(out, spec, len(units), resume)
     lock = _lock(owner)
     try:

@@ -1,0 +1,126 @@
+"""Processes: nothing a sweep driver started outlives it, and a cluster that does not answer is
+reported instead of waited for.
+
+The driver runs in a session of its own, so every process it starts (pool workers, the
+multiprocessing resource tracker, a local Ray cluster's processes) is found by session id after
+the driver is killed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from asrn.cli import main
+
+SLOW_PROBE = """
+experiment = "probe"
+seeds = {{ start = 0, count = {count} }}
+[params]
+sleep = 60.0
+"""
+
+
+def _session(sid: int) -> dict[int, str]:
+    """Live processes of session ``sid``: pid -> state (zombies, already dead, left out)."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        state, session = fields[0], int(fields[3])
+        if session == sid and state not in ("Z", "X"):
+            out[int(entry)] = state
+    return out
+
+
+def _start_driver(tmp_path: Path, *extra: str, count: int = 4) -> subprocess.Popen:
+    spec = tmp_path / "slow.toml"
+    spec.write_text(SLOW_PROBE.format(count=count))
+    cmd = [sys.executable, "-m", "asrn", "sweep", str(spec), "--out", str(tmp_path / "out"), "--no-progress", *extra]
+    return subprocess.Popen(
+        cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ}
+    )
+
+
+def _wait_for(predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def _kill_and_check(driver: subprocess.Popen, sig: int, least: int) -> None:
+    sid = driver.pid
+    try:
+        started = _wait_for(lambda: len(_session(sid)) >= least, timeout=120)
+        if driver.poll() is not None:
+            pytest.fail(f"the driver ended early: {driver.stderr.read().decode()[-2000:]}")
+        assert started, f"the driver started {len(_session(sid))} processes, {least} expected"
+        time.sleep(1.0)  # the workers are inside their units now
+        before = _session(sid)
+        os.kill(driver.pid, sig)
+        driver.wait(timeout=30)
+        left = {}
+        gone = _wait_for(lambda: not left.update({"p": _session(sid)}) and not left["p"], timeout=10)
+        assert gone, f"{len(left['p'])} of the driver's {len(before)} processes outlived it: {left['p']}"
+    finally:
+        for pid in _session(sid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_pool_workers_die_with_a_killed_driver(tmp_path, sig):
+    # driver + 2 workers (+ the resource tracker): each worker sleeps in its unit for a minute
+    driver = _start_driver(tmp_path, "--workers", "2")
+    _kill_and_check(driver, sig, least=3)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_local_ray_cluster_dies_with_a_killed_driver(tmp_path):
+    pytest.importorskip("ray")
+    # driver + GCS + raylet + at least one worker
+    driver = _start_driver(tmp_path, "--backend", "ray", "--workers", "2", count=2)
+    _kill_and_check(driver, signal.SIGKILL, least=5)
+
+
+def test_ray_address_that_does_not_answer_fails_at_once_with_a_message(tmp_path, capsys):
+    pytest.importorskip("ray")
+    spec = tmp_path / "s.toml"
+    spec.write_text(SLOW_PROBE.format(count=1))
+    start = time.monotonic()
+    code = main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--backend", "ray", "--address", "127.0.0.1:1"])
+    err = capsys.readouterr().err
+    assert code == 2 and time.monotonic() - start < 30
+    assert "--address 127.0.0.1:1: no Ray cluster answers there" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_ray_join_that_hangs_times_out(monkeypatch):
+    import threading
+
+    from asrn.sweep import runner
+
+    class HangingRay:
+        def init(self, **kwargs):
+            threading.Event().wait(60)
+
+    monkeypatch.setattr(runner, "RAY_CONNECT_TIMEOUT", 0.5)
+    with pytest.raises(runner.SweepDirError, match="did not answer within 0.5 s"):
+        runner._ray_init(HangingRay(), "auto", 1)
