@@ -19,8 +19,16 @@ from pathlib import Path
 import numpy as np
 
 from asrn._validate import check_int
-from asrn.experiments.bandit import plot, report, run
+from asrn.experiments.bandit import plot, run
 from asrn.experiments.bandit.config import BanditPreset
+from asrn.experiments.bandit.report import (
+    FigureReport,
+    fig4_rows,
+    fig5_asrn_rows,
+    fig5_rows,
+    outcome_rows,
+    write_figures_report,
+)
 
 
 @dataclass(frozen=True)
@@ -63,7 +71,7 @@ class Figure:
     """The run that writes its data."""
     plot: Callable[[Path], list[Path]]
     """Draws it from its folder."""
-    report: report.FigureReport
+    report: FigureReport
     """Its section of the report."""
     combined: tuple[Combined, ...] = field(default=())
     """Figures drawn into its folder from its own and another's."""
@@ -107,56 +115,56 @@ FIGURES: dict[str, Figure] = {
             "fig1",
             RUNS["fig1"],
             plot.plot_fig1,
-            report.FigureReport(
+            FigureReport(
                 "Raw reward of each agent (the first ten drawn), smoothed. A published outcome that is a count "
                 "out of a small sample (10 agents here, 100 in fig 2) is compared through its own Wilson interval: "
                 "consistent means the two 95% intervals overlap. Published: every agent ends at reward 0 "
                 "without ASRN; with it most stay near 1. An agent is counted at reward 0 when every reward in its "
                 "last smoothing window is 0 (it pulls the deterministic left arm). The published panels label the "
                 "axes the other way round (x 'reward', y 'episode'); here x is the pull.",
-                report.outcome_rows,
+                outcome_rows,
             ),
         ),
         Figure(
             "fig2",
             RUNS["fig2+fig3"],
             plot.plot_fig2,
-            report.FigureReport(
+            FigureReport(
                 "Fraction of agents whose greedy choice is right, per pull (smoothed). Wilson 95% intervals.",
-                report.outcome_rows,
+                outcome_rows,
             ),
         ),
         Figure(
             "fig3",
             RUNS["fig2+fig3"],
             plot.plot_fig3,
-            report.FigureReport(
+            FigureReport(
                 "Mean loss |Q_new - Q_old| among agents preferring right and among those preferring left, per pull "
                 "(smoothed; a curve stops where its group is empty). Levels are pooled over agent-pulls in a "
                 "window, with bootstrap intervals resampling agents.",
-                report.outcome_rows,
+                outcome_rows,
             ),
         ),
         Figure(
             "fig4",
             RUNS["fig4"],
             plot.plot_fig4,
-            report.FigureReport(
+            FigureReport(
                 "One agent, no exploration. Dotted lines mark the pulls after which its greedy preference flips. "
                 "The published run is one draw: its pulls (40, 320) are not expected again, only the pattern. Most "
                 "agents never enter the trap within 400 pulls, so many run and the figure shows the first (by "
                 "index) that enters the trap and leaves it again; the table says how often that happens.",
-                report.fig4_rows,
+                fig4_rows,
             ),
         ),
-        Figure("fig5", RUNS["fig5"], plot.plot_fig5, report.FigureReport(_FIG5_ABOUT, report.fig5_rows, True)),
+        Figure("fig5", RUNS["fig5"], plot.plot_fig5, FigureReport(_FIG5_ABOUT, fig5_rows, True)),
         Figure(
             "fig5-asrn",
             RUNS["fig5-asrn"],
             plot.plot_fig5_asrn,
-            report.FigureReport(
+            FigureReport(
                 "The same grid and agents with ASRN on (not in the paper): where ASRN moves the border.",
-                report.fig5_asrn_rows,
+                fig5_asrn_rows,
                 True,
                 (f"{FIG5_BESIDE.name}.png",),
             ),
@@ -221,4 +229,4 @@ def run_figures(
 
 def write_reproduce_report(out: Path) -> tuple[Path, Path]:
     """``out/report.md`` and ``out/report.html`` from every figure folder in ``out``."""
-    return report.write_figures_report(out, [(f.name, f.report) for f in FIGURES.values()])
+    return write_figures_report(out, [(f.name, f.report) for f in FIGURES.values()])
