@@ -1,0 +1,173 @@
+"""Integrity: a damaged or edited file is never taken for a good one.
+
+A unit file that fails any check (its digest, its identity, its shape) counts as missing and its
+unit reruns, so resuming gives the uninterrupted table byte for byte; a results table or a
+manifest that does not match is refused by ``asrn report``, naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from asrn.sweep import read_results
+from hardening_support import PROBE, cli, error_line, probe_sweep, run_in_process
+
+
+@pytest.fixture
+def finished(tmp_path_factory, monkeypatch):
+    run_in_process(monkeypatch)
+    base = tmp_path_factory.mktemp("finished")
+    out = probe_sweep(base)
+    return out, (out / "results.csv").read_bytes()
+
+
+def _resume(out):
+    spec = out.parent / "sweep.toml"
+    return cli(["sweep", str(spec), "--out", str(out), "--resume", "--no-progress"])
+
+
+def _unit(out, name="c0-s1.json"):
+    return out / "units" / name
+
+
+def _edit_json(path, edit):
+    record = json.loads(path.read_text())
+    edit(record)
+    path.write_text(json.dumps(record))
+
+
+def _set_result(record):
+    record["result"]["mean"] = 123.0  # valid JSON, plausible, wrong
+
+
+def _nan_result(record):
+    record["result"]["mean"] = float("nan")
+
+
+def _other_spec(record):
+    from asrn.sweep.runner import _unit_digest
+
+    record["spec_digest"] = "0" * 64
+    record["digest"] = _unit_digest(record)  # a whole record, but of another sweep
+
+
+CORRUPTIONS = {
+    "changed value": lambda p: _edit_json(p, _set_result),
+    "NaN in the result": lambda p: _edit_json(p, _nan_result),
+    "missing field": lambda p: _edit_json(p, lambda r: r.pop("status")),
+    "missing digest": lambda p: _edit_json(p, lambda r: r.pop("digest")),
+    "from another spec": lambda p: _edit_json(p, _other_spec),
+    "NaN seed": lambda p: _edit_json(p, lambda r: r.update(seed=float("nan"))),
+    "list instead of object": lambda p: p.write_text("[1, 2, 3]"),
+    "result a list": lambda p: _edit_json(p, lambda r: r.update(result=[1, 2])),
+    "deep nesting": lambda p: p.write_text("[" * 200_000 + "]" * 200_000),
+    "truncated": lambda p: p.write_bytes(p.read_bytes()[:40]),
+    "empty": lambda p: p.write_bytes(b""),
+    "binary": lambda p: p.write_bytes(bytes(range(256))),
+    "a number": lambda p: p.write_text("7"),
+}
+
+
+@pytest.mark.parametrize("how", list(CORRUPTIONS))
+def test_a_damaged_unit_is_rerun_and_the_table_is_the_uninterrupted_one(finished, how):
+    out, table = finished
+    CORRUPTIONS[how](_unit(out))
+    code, stdout, err = _resume(out)
+    assert code == 0, err
+    assert "5 already finished, 1 run" in stdout
+    assert (out / "results.csv").read_bytes() == table
+    assert json.loads(_unit(out).read_text())["status"] == "ok"
+
+
+@pytest.mark.parametrize("kind", ["folder", "link"])
+def test_something_else_in_place_of_a_unit_file_is_refused_by_name(finished, kind):
+    out, _ = finished
+    path = _unit(out)
+    path.unlink()
+    if kind == "folder":
+        path.mkdir()
+    else:
+        path.symlink_to(out / "manifest.json")
+    code, _, err = _resume(out)
+    assert code == 2
+    assert f"is a {kind}, not a unit file asrn wrote" in error_line(err) and "c0-s1.json" in err
+    assert path.is_dir() if kind == "folder" else path.is_symlink()  # left as it was
+
+
+def test_a_truncated_table_is_refused_and_rebuilt_after_moving_it_away(finished):
+    out, table = finished
+    (out / "results.csv").write_bytes(table[: len(table) // 2].rsplit(b"\n", 1)[0] + b"\n")
+    code, _, err = cli(["report", str(out)])
+    assert code == 2 and "does not match the manifest" in error_line(err)
+    # resume refuses to overwrite a table changed since asrn wrote it ...
+    code, _, err = _resume(out)
+    assert code == 2 and "results.csv' was changed since asrn wrote it" in error_line(err)
+    # ... and rebuilds it, identical, once it is moved away
+    (out / "results.csv").rename(out.parent / "moved.csv")
+    code, _, err = _resume(out)
+    assert code == 0, err
+    assert (out / "results.csv").read_bytes() == table
+
+
+def test_text_in_a_float_column_is_named_by_file_row_and_column(finished):
+    out, table = finished
+    lines = table.decode().splitlines()
+    header = lines[0].split(",")
+    cells = lines[2].split(",")
+    cells[header.index("mean")] = "oops"
+    lines[2] = ",".join(cells)
+    (out / "results.csv").write_text("\n".join(lines) + "\n")
+    code, _, err = cli(["report", str(out)])
+    assert code == 2
+    assert "results.csv', row 3, column 'mean': 'oops' is not a float" in error_line(err)
+
+
+MANIFEST_DAMAGE = {
+    "format_version 99": (lambda m: m.update(format_version=99), "has format_version 99; this asrn reads version 1"),
+    "spec edited": (lambda m: m["spec"]["params"].update(draws=6), "does not match spec_digest"),
+    "spec a list": (lambda m: m.update(spec=[1]), "spec is missing or not a dict"),
+    "columns garbage": (lambda m: m.update(columns={"mean": "complex"}), "columns is not a mapping"),
+    "results garbage": (lambda m: m.update(results=[1]), "results is not a mapping"),
+    "n_units wrong": (lambda m: m.update(n_units=7), "n_cells or n_units disagrees"),
+    "seeds not ints": (lambda m: m["spec"].update(seeds=["a"]), "spec.seeds is not a list of integers"),
+    "not a sweep": (lambda m: m.update(format="other"), "is not an asrn sweep manifest"),
+}
+
+
+@pytest.mark.parametrize("how", list(MANIFEST_DAMAGE))
+def test_a_damaged_manifest_is_refused_by_report_and_resume(finished, how):
+    out, _ = finished
+    edit, message = MANIFEST_DAMAGE[how]
+    _edit_json(out / "manifest.json", edit)
+    for argv in (["report", str(out)], ["sweep", str(out.parent / "sweep.toml"), "--out", str(out), "--resume"]):
+        code, _, err = cli(argv)
+        assert code == 2 and message in error_line(err), err
+
+
+@pytest.mark.parametrize("content", [b"", b"{", b"[]", b"\xff\xfe", b"[" * 100_000])
+def test_an_unreadable_manifest_is_refused(finished, content):
+    out, _ = finished
+    (out / "manifest.json").write_bytes(content)
+    code, _, err = cli(["report", str(out)])
+    assert code == 2 and "manifest" in error_line(err)
+
+
+def test_a_good_table_reads_back_exactly(finished):
+    out, _ = finished
+    rows, types = read_results(out)
+    assert len(rows) == 6 and types["mean"] == "float"
+    assert all(isinstance(r["mean"], float) for r in rows)
+
+
+def test_an_unfinished_sweep_has_no_table_to_report(tmp_path, monkeypatch):
+    run_in_process(monkeypatch)
+    out = probe_sweep(tmp_path, PROBE.replace("draws = 5", "draws = 5\nfail_seed = 1"), expect=1)
+    code, _, _ = cli(["report", str(out)])
+    assert code == 0  # failed units are reported as such
+    shutil.rmtree(out / "units")
+    (out / "results.csv").unlink()
+    code, _, err = cli(["report", str(out)])
+    assert code == 2 and "has no results table yet" in error_line(err)
