@@ -213,6 +213,7 @@ def test_read_heatmap_recovers_a_drawn_grid(tmp_path):
 def test_the_files_written_are_the_planned_ones_and_recorded(small_run):
     written = {p.relative_to(small_run) for p in small_run.rglob("*") if p.is_file()}
     planned = set(figures.planned_files(list(NAMES)))
+    assert planned == set(figures.planned_files(list(NAMES), small_run))
     assert written - {Path(".asrn-written.json")} == planned
     recorded = json.loads((small_run / ".asrn-written.json").read_text())["files"]
     assert {Path(k) for k in recorded} == planned
@@ -255,4 +256,14 @@ def test_the_table_of_figures():
     ref = config.REFERENCE
     assert figures.total_steps(ref, ["fig2", "fig3"]) == 2 * 100 * 10000
     assert figures.total_steps(ref, list(NAMES)) == 2 * 10 * 2000 + 2 * 100 * 10000 + 1000 * 400 + 2 * 1_250_000_000
-    assert "fig5-asrn/fig5-beside.png" in {p.as_posix() for p in figures.planned_files(["fig5-asrn"])}
+    assert "fig5-asrn/fig5-beside.png" not in {p.as_posix() for p in figures.planned_files(["fig5-asrn"])}
+    assert "fig5-asrn/fig5-beside.png" in {p.as_posix() for p in figures.planned_files(["fig5", "fig5-asrn"])}
+
+
+def test_fig5_beside_is_drawn_when_fig5_joins_an_earlier_fig5_asrn(tmp_path):
+    out = tmp_path / "r"
+    assert main(["reproduce", "fig5-asrn", "--out", str(out), *SMALL]) == 0
+    assert not (out / "fig5-asrn" / "fig5-beside.png").exists()
+    assert main(["reproduce", "fig5", "--out", str(out), "--force", *SMALL]) == 0
+    assert (out / "fig5-asrn" / "fig5-beside.png").is_file()
+    assert "fig5-asrn/fig5-beside.png" in json.loads((out / ".asrn-written.json").read_text())["files"]

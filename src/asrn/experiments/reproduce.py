@@ -123,7 +123,7 @@ def _main(args: argparse.Namespace) -> int:
     figures = _figures(args.figures)
     preset, seed, published = _preset(args), _seed(args.seed), _published(args.published)
     output = OutputDir(args.out or ("results-smoke" if args.smoke else "results"), force=args.force)
-    files = planned_files(figures)
+    files = planned_files(figures, output.path)
     output.claim(*files)
     try:
         timings = run_figures(preset, figures, output.path, seed, progress=not args.no_progress)

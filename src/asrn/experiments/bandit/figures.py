@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
@@ -51,7 +51,8 @@ class Run:
 
 @dataclass(frozen=True)
 class Combined:
-    """A figure drawn from two figures' folders into the folder of the second."""
+    """A figure drawn from two figures' folders into the folder of the second, whenever a run
+    writes either of them and both are there."""
 
     name: str
     """File stem of the image (PNG and PDF)."""
@@ -59,6 +60,11 @@ class Combined:
     """The two figures it reads."""
     plot: Callable[[Path, Path], list[Path]]
     """``plot(first folder, second folder)``."""
+
+    @property
+    def files(self) -> tuple[Path, ...]:
+        """The files it writes, relative to the results folder."""
+        return tuple(Path(self.needs[1]) / f"{self.name}.{ext}" for ext in ("png", "pdf"))
 
 
 @dataclass(frozen=True)
@@ -73,14 +79,13 @@ class Figure:
     """Draws it from its folder."""
     report: FigureReport
     """Its section of the report."""
-    combined: tuple[Combined, ...] = field(default=())
-    """Figures drawn into its folder from its own and another's."""
 
     @property
-    def files(self) -> tuple[str, ...]:
-        """The files it writes in its folder."""
-        own = (f"{self.name}.csv", "summary.json", f"{self.name}.png", f"{self.name}.pdf")
-        return own + tuple(f"{c.name}.{ext}" for c in self.combined for ext in ("png", "pdf"))
+    def files(self) -> tuple[Path, ...]:
+        """The files it writes, relative to the results folder."""
+        return tuple(
+            Path(self.name) / f for f in (f"{self.name}.csv", "summary.json", f"{self.name}.png", f"{self.name}.pdf")
+        )
 
 
 def _curve_steps(preset: BanditPreset, which: str) -> int:
@@ -168,7 +173,6 @@ FIGURES: dict[str, Figure] = {
                 True,
                 (f"{FIG5_BESIDE.name}.png",),
             ),
-            combined=(FIG5_BESIDE,),
         ),
     )
 }
@@ -180,9 +184,21 @@ RUN_FILES = ("reproduce.json", "report.md", "report.html")
 """Files a run writes at the top of its results folder, beside the figure folders."""
 
 
-def planned_files(names: list[str]) -> list[Path]:
-    """Every file a run of ``names`` writes, relative to its results folder: the one place that knows."""
-    return [Path(n) / f for n in names for f in FIGURES[n].files] + [Path(f) for f in RUN_FILES]
+COMBINED = (FIG5_BESIDE,)
+"""The figures drawn from two folders."""
+
+
+def _combined(names: list[str], out: Path | None) -> list[Combined]:
+    """The combined figures a run of ``names`` into ``out`` draws: one of their figures is run, and
+    the other is run too or already in ``out``."""
+    there = set(names) | ({n for n in NAMES if (out / n / "summary.json").is_file()} if out else set())
+    return [c for c in COMBINED if set(c.needs) & set(names) and set(c.needs) <= there]
+
+
+def planned_files(names: list[str], out: Path | None = None) -> list[Path]:
+    """Every file a run of ``names`` into ``out`` writes, relative to ``out``: the one place that knows."""
+    files = [f for n in names for f in FIGURES[n].files] + [f for c in _combined(names, out) for f in c.files]
+    return files + [Path(f) for f in RUN_FILES]
 
 
 def total_steps(preset: BanditPreset, names: list[str]) -> int:
@@ -193,15 +209,6 @@ def total_steps(preset: BanditPreset, names: list[str]) -> int:
 def _runs(names: list[str]) -> list[Run]:
     wanted = {FIGURES[n].run.name for n in names}
     return [r for r in RUNS.values() if r.name in wanted]
-
-
-def _draw(out: Path, fig_dirs: Mapping[str, Path]) -> None:
-    for name in fig_dirs:
-        FIGURES[name].plot(fig_dirs[name])
-        for c in FIGURES[name].combined:
-            first, second = (out / n for n in c.needs)
-            if (first / "summary.json").is_file() and (second / "summary.json").is_file():
-                c.plot(first, second)
 
 
 def run_figures(
@@ -221,8 +228,11 @@ def run_figures(
             for d in fig_dirs.values():
                 d.mkdir(parents=True, exist_ok=True)
             r.simulate(preset, fig_dirs, r.seed(seed), bar.update)
-            _draw(out, fig_dirs)
+            for name, d in fig_dirs.items():
+                FIGURES[name].plot(d)
             timings[r.name] = time.perf_counter() - t0
+    for c in _combined(names, out):
+        c.plot(*(out / n for n in c.needs))
     timings["total"] = time.perf_counter() - start
     return timings
 
