@@ -193,6 +193,30 @@ def csv_untext(text: str) -> str:
     return text[1:] if text.startswith("'") and _formula_like(text[1:]) else text
 
 
+def os_error_message(err: OSError) -> tuple[str, int]:
+    """One line for a failed file operation, and the exit status: 2 where the user named a place
+    asrn cannot write or read (permissions, a read-only file system, a bad name), 1 where the
+    run itself failed (a full disk, an I/O error)."""
+    where = f" ({err.filename!r})" if getattr(err, "filename", None) else ""
+    if err.errno in (errno.ENOSPC, errno.EDQUOT):
+        return clean_terminal(f"no space left on the device{where}"), 1
+    status = 2 if err.errno in _BAD_PLACE else 1
+    return clean_terminal(f"{err.strerror or err}{where}"), status
+
+
+_BAD_PLACE = (
+    errno.EACCES,
+    errno.EPERM,
+    errno.EROFS,
+    errno.ENOENT,
+    errno.ENOTDIR,
+    errno.EISDIR,
+    errno.ENAMETOOLONG,
+    errno.ELOOP,
+    errno.EEXIST,
+)
+
+
 # --------------------------------------------------------------------------------------------
 # Output folders that asrn owns
 # --------------------------------------------------------------------------------------------
@@ -428,6 +452,7 @@ __all__ = [
     "csv_string",
     "csv_text",
     "csv_untext",
+    "os_error_message",
     "read_json",
     "save_figure",
     "write_bytes_atomic",

@@ -11,7 +11,7 @@ import importlib
 import sys
 
 from asrn import __version__
-from asrn._io import UsageError
+from asrn._io import UsageError, clean_terminal, os_error_message
 
 COMMAND_MODULES = [
     "asrn.experiments.demo",
@@ -45,8 +45,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (UsageError, ValueError) as err:
-        print(f"asrn {args.command}: error: {err}", file=sys.stderr)
+        print(clean_terminal(f"asrn {args.command}: error: {err}"), file=sys.stderr)
         return 2
+    except OSError as err:  # a full disk, a read-only folder: one line, never a traceback
+        message, status = os_error_message(err)
+        print(f"asrn {args.command}: error: {message}", file=sys.stderr)
+        return status
+    except MemoryError:
+        print(f"asrn {args.command}: error: out of memory", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"asrn {args.command}: interrupted", file=sys.stderr)
         return 130
