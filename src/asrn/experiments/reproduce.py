@@ -44,7 +44,9 @@ def register(subparsers) -> None:
             "manipulative-consultant experiment (needs asrn[deep])"
         ),
     )
-    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: results, results-smoke)")
+    p.add_argument(
+        "--out", default=None, metavar="DIR", help="output folder (default: results; results-smoke with --smoke)"
+    )
     p.add_argument("--preset", default="reference", help="reference (default: the published images) or paper")
     p.add_argument("--agents", default=None, metavar="N", help="agents of figs 1-3 and per fig-5 cell")
     p.add_argument("--seed", default="0", metavar="S", help="root seed, an integer in [0, 2**63) (default 0)")
