@@ -246,8 +246,9 @@ class OutputDir:
     """The folder a command writes into (``--out``), and the list of what asrn wrote there.
 
     - ``path`` must not be empty, a plain file, or a folder this process cannot write; it is
-      created (with its parents) if missing. The folder itself may be a symbolic link (the user
-      named it); every folder asrn creates or enters below it must be a real folder.
+      created (with its parents) if missing. The folder itself may be a symbolic link when the
+      user named it (``link_ok``: not for a folder asrn chose); every folder asrn creates or
+      enters below it must be a real folder.
     - :meth:`claim` checks paths before anything is written: a file there that asrn did not
       write (or that changed since) is refused, naming it, whatever ``force`` says; a file an
       earlier run wrote is refused without ``force``, replaced with it. Files this object wrote
@@ -258,10 +259,14 @@ class OutputDir:
     Errors are :class:`UsageError` (exit status 2 at the command line).
     """
 
-    def __init__(self, path: str | os.PathLike[str] | None, force: bool = False, option: str = "--out"):
+    def __init__(
+        self, path: str | os.PathLike[str] | None, force: bool = False, option: str = "--out", link_ok: bool = True
+    ):
         if path is None or os.fspath(path).strip() == "":
             raise UsageError(f"{option}: empty path; name the folder to write into")
         self.path = Path(path)
+        if not link_ok and self.path.is_symlink():
+            raise UsageError(f"{os.fspath(path)!r} is a symbolic link; asrn writes only into real folders")
         self.force = bool(force)
         self.option = option
         self._mine: set[str] = set()
@@ -296,10 +301,9 @@ class OutputDir:
         except ValueError:
             raise bad from None
         files = data.get("files") if isinstance(data, dict) else None
-        if (
-            data.get("format") != WRITTEN_FORMAT
-            or data.get("version") != WRITTEN_VERSION
-            or not isinstance(files, dict)
+        if not isinstance(files, dict) or (data.get("format"), data.get("version")) != (
+            WRITTEN_FORMAT,
+            WRITTEN_VERSION,
         ):
             raise bad
         return {
@@ -341,9 +345,12 @@ class OutputDir:
         st = _lstat(path)
         if entry is None or st is None or not stat.S_ISREG(st.st_mode):
             return False
-        if entry.get("size") != st.st_size:
+        # "previous": the content before a write that may not have completed (see write_bytes)
+        versions = [entry, entry.get("previous") or {}]
+        sizes = {v.get("size") for v in versions}
+        if st.st_size not in sizes:
             return False
-        return _sha256_file(path) == entry["sha256"]
+        return _sha256_file(path) in {v.get("sha256") for v in versions}
 
     def claim(self, *names: str | os.PathLike[str]) -> list[Path]:
         """Check that asrn may write each of ``names`` (relative to the folder); return the paths.
@@ -391,10 +398,23 @@ class OutputDir:
         write_json_atomic(self.path / WRITTEN_LIST, data)
 
     def write_bytes(self, name: str | os.PathLike[str], data: bytes) -> Path:
+        """Write ``data`` at ``name`` atomically and list it.
+
+        The list names the new content before the file is replaced (keeping the old content as
+        ``previous``) and drops ``previous`` after: whichever step a crash or a full disk stops,
+        the file on disk is one the list owns.
+        """
         (path,) = self.claim(name)
-        write_bytes_atomic(path, data)
         rel = self._relative(name)
-        self._written[rel] = {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
+        entry = {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
+        old = self._written.get(rel)
+        if old is not None and (path.is_file() and not path.is_symlink()):
+            self._written[rel] = {**entry, "previous": {"sha256": old["sha256"], "size": old.get("size")}}
+        else:
+            self._written[rel] = entry
+        self._save_list()
+        write_bytes_atomic(path, data)
+        self._written[rel] = entry
         self._mine.add(rel)
         self._save_list()
         return path

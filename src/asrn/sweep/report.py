@@ -300,7 +300,7 @@ def build_report(
         success = get_experiment(spec["experiment"]).success_metrics
     except ValueError:  # the experiment's extra is not installed here: the table is still data
         success = ()
-    owner = OutputDir(out if out is not None else sweep_dir / "report", force=force)
+    owner = OutputDir(out if out is not None else sweep_dir / "report", force=force, link_ok=out is not None)
     summaries = summarise(rows, types, grid, success, n_resamples=n_resamples)
     figures = _figure_names(summaries, grid)
     owner.claim("summary.csv", "report.md", "report.html", *figures.values())
@@ -397,9 +397,10 @@ def _failed_section(failed: list[dict[str, Any]]):
 def _write_report(owner: OutputDir, title: str, sections: list) -> tuple[Path, Path]:
     from asrn.reporting import write_report
 
-    md, html = write_report(owner.path, title, sections)
-    owner.record("report.md", "report.html")
-    return md, html
+    try:
+        return write_report(owner.path, title, sections)
+    finally:  # list what was written, even when the second file failed (a full disk)
+        owner.record(*(name for name in ("report.md", "report.html") if (owner.path / name).is_file()))
 
 
 def register(subparsers) -> None:
