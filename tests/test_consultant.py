@@ -159,6 +159,16 @@ def test_command_refusals(tmp_path, capsys):
     assert (tmp_path / "e" / "summary.json").read_text() == "{}"
 
 
+def test_reproduce_consultant_refuses_a_foreign_file_before_running(tmp_path, capsys):
+    from asrn.cli import main
+
+    (tmp_path / "consultant").mkdir()
+    (tmp_path / "consultant" / "summary.json").write_text("{}")
+    assert main(["reproduce", "consultant", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert "not written by asrn" in capsys.readouterr().err
+    assert not (tmp_path / "consultant" / "sweep").exists()
+
+
 def test_sweep_entry_is_registered():
     from asrn.experiments.registry import get_experiment
 
