@@ -11,6 +11,8 @@ import re
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from asrn.scheme import ASRN, ASRNConfig, ASRNFit
 
@@ -97,3 +99,118 @@ def test_fit_from_dict_refuses_bad_fits_and_keeps_good_ones():
         ASRNFit.from_dict(batched)
     with pytest.raises(ValueError, match="same non-empty shape"):
         ASRNFit.from_dict({"edges": [], "S": [], "N": []})
+
+
+# --------------------------------------------------------------------------------------------
+# Spec text in reports, tables and terminals
+# --------------------------------------------------------------------------------------------
+
+LABELS = [
+    '=HYPERLINK("http://example.invalid","x")',
+    "+1+1",
+    "@SUM(A1:A9)",
+    "-2+3",
+    "'=already quoted",
+    "<img src=x onerror=alert(1)>",
+    "$\\\\frac{a}{b}$ `tick` | pipe",
+    "plain",
+]
+HOSTILE_SPEC = """
+experiment = "probe"
+name = "<script>alert(1)</script> [link](javascript:alert(1)) \\u001b]0;pwned\\u0007 \\u001b[31mred"
+description = "*bold* <b>html</b> \\u001b[2J cleared"
+seeds = [0, 1]
+[params]
+draws = 3
+loc = -5.0
+[grid]
+label = [{labels}]
+""".format(labels=", ".join(json.dumps(label) for label in LABELS))
+
+
+@pytest.fixture
+def hostile_sweep(tmp_path, monkeypatch):
+    from hardening_support import cli, run_in_process
+
+    run_in_process(monkeypatch)
+    spec = tmp_path / "hostile.toml"
+    spec.write_text(HOSTILE_SPEC)
+    out = tmp_path / "out"
+    code, stdout, err = cli(["sweep", str(spec), "--out", str(out)])  # with the progress bar
+    assert code == 0, err
+    code, stdout2, err2 = cli(["report", str(out)])
+    assert code == 0, err2
+    return out, stdout + err + stdout2 + err2
+
+
+def test_terminal_output_carries_no_escape_sequences(hostile_sweep):
+    _, echoed = hostile_sweep
+    assert "\x1b" not in echoed and "\x07" not in echoed
+    assert "sweep <script>alert(1)</script>" in echoed  # the name is shown, harmless
+
+
+def test_csv_cells_cannot_run_as_formulas_and_read_back_exactly(hostile_sweep):
+    import csv
+
+    from asrn.sweep import read_results
+
+    out, _ = hostile_sweep
+    for name in ("results.csv", "report/summary.csv"):
+        with open(out / name, newline="") as fh:
+            for row in csv.DictReader(fh):
+                for column, cell in row.items():
+                    if cell[:1] in ("=", "+", "@", "-"):
+                        float(cell)  # only numbers may start so
+                        assert column not in ("label", "unit", "error", "metric", "method")
+    rows, types = read_results(out)
+    assert sorted({r["label"] for r in rows}) == sorted(LABELS)
+    assert types["mean"] == "float" and all(isinstance(r["mean"], float) for r in rows)
+    raw = (out / "results.csv").read_text()
+    assert "'=HYPERLINK" in raw and "''=already quoted" in raw and ",-5." in raw or ",-4." in raw
+
+
+def _outside_code(markdown: str) -> str:
+    return re.sub(r"`[^`\n]*`", "", markdown)
+
+
+def test_report_shows_spec_text_literally(hostile_sweep):
+    out, _ = hostile_sweep
+    md = (out / "report" / "report.md").read_text()
+    bare = _outside_code(md)
+    for raw in ("<script", "<img", "<b>", "javascript:", "*bold*", "\x1b"):
+        assert raw not in bare, raw
+    assert "`<script>alert(1)</script> [link](javascript:alert(1))" in md
+    html = (out / "report" / "report.html").read_text()
+    assert "<script>" not in html and "<img src=x" not in html and "<b>html" not in html
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html
+    assert (out / "report" / "mean.png").stat().st_size > 0  # labels with $...$ drew as text
+
+
+def test_clean_terminal_removes_escapes_and_controls():
+    from asrn._io import clean_terminal
+
+    assert clean_terminal("a\x1b[31mb\x1b[0m") == "ab"
+    assert clean_terminal("t\x1b]0;title\x07x\x1b]8;;http://e\x1b\\link\x1b]8;;\x1b\\") == "txlink"
+    assert clean_terminal("c1\x9b31m controls\x00\x08\x7f") == "c131m controls"
+    assert clean_terminal("bidi \u202eevil\u202c") == "bidi evil"
+    assert clean_terminal("two\nlines\ttab") == "two lines\ttab"
+    assert clean_terminal("two\nlines", keep_newlines=True) == "two\nlines"
+
+
+@given(st.text())
+@settings(max_examples=300, deadline=None)
+def test_csv_text_is_reversible_and_never_a_formula(text):
+    from asrn._io import csv_text, csv_untext
+
+    safe = csv_text(text)
+    assert csv_untext(safe) == text
+    if safe[:1] in ("=", "+", "-", "@", "\t", "\r", "\n", "|", "%"):
+        float(safe)
+
+
+def test_file_names_in_errors_are_cleaned(tmp_path):
+    from hardening_support import cli
+
+    name = tmp_path / "evil\x1b]0;pwned\x07.toml"
+    code, _, err = cli(["sweep", str(name), "--out", str(tmp_path / "o")])
+    assert code == 2 and "\x1b" not in err and "\x07" not in err and "cannot read spec" in err
