@@ -86,3 +86,86 @@ def test_rewards_near_the_float_limit_raise_instead_of_noising_to_nan():
     huge = ASRNFit(edges=np.array([0.0, 0.5]), S=np.zeros(2), N=np.full(2, 1e308))
     with pytest.raises(ValueError, match="overflow the float range"):
         noised_rewards(np.full(50, 1.7e308), np.zeros(50), huge, np.random.default_rng(0))
+
+
+# --------------------------------------------------------------------------------------------
+# The command line: bad input is exit 2 and one line, a failed run exit 1
+# --------------------------------------------------------------------------------------------
+
+
+def _spec_file(tmp_path, content: bytes, name: str = "spec.toml"):
+    path = tmp_path / name
+    path.write_bytes(content)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (bytes(range(256)), "is not UTF-8 text (byte 128); is it a binary file?"),
+        ('experiment = "probe"\nname = "caf\u00e9"\nseeds = [0]\n'.encode("latin-1"), "is not UTF-8 text"),
+        (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "is not UTF-8 text (byte 0)"),
+        (b'experiment = "probe"\x00\nseeds = [0]', "is not valid TOML"),
+        (b"experiment = [[[", "is not valid TOML"),
+        (b"", "experiment: missing"),
+        (b'experiment = "probe"\nseeds = [0]\ngrid = 3', "grid: must be a table"),
+        (b'experiment = "probe"\nseeds = [0]\n[params]\nlabel = 3', "params.label: must be of type str"),
+        (b'experiment = "probe"\nseeds = [0]\n[params]\nloc = nan', "params.loc: must be finite"),
+        (b'experiment = "probe"\nseeds = [0]\n[grid]\nloc = { start = 0, stop = inf, num = 3 }', "must be finite"),
+    ],
+)
+def test_bad_spec_files_are_named_in_one_line(tmp_path, content, match):
+    from hardening_support import cli, error_line
+
+    path = _spec_file(tmp_path, content)
+    code, _, err = cli(["sweep", str(path), "--out", str(tmp_path / "out"), "--dry-run"])
+    assert code == 2 and match in error_line(err), err
+    if b'experiment = "probe"\nseeds' not in content:
+        assert "spec.toml" in error_line(err) or "experiment" in error_line(err)
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["sweep"], "give a spec and --out DIR"),
+        (["sweep", "{spec}", "--out", "{tmp}/o", "--workers", "0"], "workers must be an integer >= 1"),
+        (["sweep", "{spec}", "--out", "{tmp}/o", "--address", "auto"], "--address is for --backend ray"),
+        (["sweep", "{tmp}", "--out", "{tmp}/o"], "cannot read spec"),
+        (["sweep", "{tmp}/missing.toml", "--out", "{tmp}/o"], "cannot read spec"),
+        (["sweep", "{spec}", "--out", "{tmp}/o", "--workers", "many"], "invalid int value"),
+        (["report", "{tmp}/nowhere"], "is not a sweep directory"),
+        (["report", "{spec}"], "is not a sweep directory"),
+        (["nonsense"], "invalid choice"),
+    ],
+)
+def test_bad_command_lines_are_exit_2_in_one_line(tmp_path, argv, match):
+    from hardening_support import cli, error_line
+
+    spec = _spec_file(tmp_path, b'experiment = "probe"\nseeds = [0]\n')
+    argv = [a.format(spec=spec, tmp=tmp_path) for a in argv]
+    code, _, err = cli(argv)
+    assert code == 2 and match in error_line(err), err
+
+
+def test_a_failed_unit_is_exit_1_with_the_others_done(tmp_path, monkeypatch):
+    from hardening_support import cli, run_in_process
+
+    run_in_process(monkeypatch)
+    spec = _spec_file(tmp_path, b'experiment = "probe"\nseeds = [0, 1, 2]\n[params]\nfail_seed = 1\n')
+    code, stdout, err = cli(["sweep", str(spec), "--out", str(tmp_path / "out"), "--no-progress"])
+    assert code == 1 and "3 units: 0 already finished, 3 run" in stdout and "1 failed" in stdout
+    assert "unit c0-s1 failed: RuntimeError: probe asked to fail on seed 1" in err
+
+
+def test_os_errors_map_to_one_line_and_the_right_status():
+    import errno
+
+    from asrn._io import os_error_message
+
+    assert os_error_message(OSError(errno.ENOSPC, "No space left on device", "/x/y")) == (
+        "no space left on the device ('/x/y')",
+        1,
+    )
+    for code in (errno.EACCES, errno.EROFS, errno.EPERM):
+        assert os_error_message(OSError(code, "denied", "/ro"))[1] == 2
+    assert os_error_message(OSError(errno.EIO, "Input/output error"))[1] == 1

@@ -872,7 +872,7 @@ def _run_units(
             records[unit.uid] = record
             if record["status"] != "ok":
                 failed += 1
-                bar.write(clean_terminal(f"unit {unit.uid} failed: {record['error']}"))
+                bar.write(clean_terminal(f"unit {unit.uid} failed: {record['error']}"), file=sys.stderr)
             bar.update(1)
             bar.set_postfix(failed=failed, refresh=False)
     finally:

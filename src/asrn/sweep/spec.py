@@ -298,6 +298,8 @@ def _grid_values(field: str, spec: Any) -> list[Any]:
         for k in ("start", "stop"):
             if isinstance(spec[k], bool) or not isinstance(spec[k], int | float):
                 raise ValueError(f"{field}.{k}: must be a number, got {_short(spec[k])}")
+            if not np.isfinite(float(spec[k])):
+                raise ValueError(f"{field}.{k}: must be finite, got {_short(spec[k])}")
         pts = np.linspace(spec["start"], spec["stop"], num)
         # Rounded so that 0.2 * 3 reads 0.6 in the table, not 0.6000000000000001.
         values: list[Any] = [round(float(p), 10) for p in pts]
