@@ -54,6 +54,7 @@ def cli(argv: list[str]) -> tuple[int, str, str]:
             code = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 2)
     text = err.getvalue()
     assert "Traceback" not in text, text
+    assert "\x1b" not in text, text  # nothing echoed carries an escape sequence
     assert code in (0, 1, 2), (code, text)
     if code == 2:
         assert "error:" in error_line(text), text
@@ -62,4 +63,4 @@ def cli(argv: list[str]) -> tuple[int, str, str]:
 
 def error_line(err: str) -> str:
     """The last non-empty line of stderr (the error message)."""
-    return [ln for ln in err.splitlines() if ln.strip()][-1]
+    return [ln for ln in err.split("\n") if ln.strip()][-1]

@@ -24,8 +24,16 @@ COMMAND_MODULES = [
 """Modules that add a subcommand. Their top level imports only light dependencies."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse echoes the offending argument: strip control characters from it first (the
+    subcommands' parsers are of this class too)."""
+
+    def error(self, message: str):
+        super().error(clean_terminal(message))
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="asrn",
         description="Adaptive Symmetric Reward Noising: the scheme, the paper's experiments and sweeps.",
     )
