@@ -308,7 +308,7 @@ def test_deep_experiments_are_registered_and_validated():
         assert spec.n_cells == 3
         with pytest.raises(ValueError, match="variant must be one of"):
             parse_spec({"experiment": name, "seeds": [0], "params": {"variant": "bogus"}})
-    with pytest.raises(ValueError, match="net_arch"):
+    with pytest.raises(ValueError, match="net_width"):
         parse_spec({"experiment": "drive", "seeds": [0], "params": {"net_width": 0}})
     with pytest.raises(ValueError, match="params.steps: must be of type int"):
         parse_spec({"experiment": "consultant", "seeds": [0], "params": {"steps": "many"}})

@@ -581,11 +581,11 @@ def _write_unit(path: Path, record: dict[str, Any]) -> None:
             tmp.unlink()
 
 
-def _unit_record(spec: SweepSpec, unit: Unit, outcome: dict[str, Any]) -> dict[str, Any]:
+def _unit_record(spec: SweepSpec, unit: Unit, outcome: dict[str, Any], spec_digest: str) -> dict[str, Any]:
     record = {
         "uid": unit.uid,
         "experiment": spec.experiment,
-        "spec_digest": spec.digest(),
+        "spec_digest": spec_digest,
         "cell": unit.cell,
         "seed": unit.seed,
         "spawn_key": list(unit.spawn_key),
@@ -860,9 +860,10 @@ def _run_units(
         runner = _ray(spec.experiment, todo, workers, address)
     bar = _progress(len(units), n_reused, progress, spec)
     failed = 0
+    digest = spec.digest()  # once: a spec with long grid axes takes a while to hash
     try:
         for unit, outcome in runner:
-            record = _unit_record(spec, unit, outcome)
+            record = _unit_record(spec, unit, outcome, digest)
             path = units_dir / f"{unit.uid}.json"
             try:
                 _write_unit(path, record)
