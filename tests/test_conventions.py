@@ -173,3 +173,15 @@ def test_api_pages_name_real_objects_and_are_in_the_nav():
             assert re.search(rf"^(class|def) {attr}\b", _source(module).read_text(), flags=re.M), name
     nav = (ROOT / "mkdocs.yml").read_text()
     assert all(f"api/{p.name}" in nav for p in pages)
+
+
+@pytest.mark.deep
+def test_the_deep_extra_gives_tensorboard_logs_and_sb3_contrib(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import sb3_contrib
+    from stable_baselines3 import DQN
+
+    model = DQN("MlpPolicy", "CartPole-v1", learning_starts=0, train_freq=8, seed=0, tensorboard_log=str(tmp_path))
+    model.learn(64)
+    assert list(tmp_path.rglob("events.out.tfevents.*"))
+    assert hasattr(sb3_contrib, "QRDQN")
