@@ -214,3 +214,57 @@ def test_file_names_in_errors_are_cleaned(tmp_path):
     name = tmp_path / "evil\x1b]0;pwned\x07.toml"
     code, _, err = cli(["sweep", str(name), "--out", str(tmp_path / "o")])
     assert code == 2 and "\x1b" not in err and "\x07" not in err and "cannot read spec" in err
+
+
+# --------------------------------------------------------------------------------------------
+# The driving experiment's checkpoints: nothing unpickled, nothing outside the run
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.deep
+def test_a_replay_file_carrying_a_pickle_is_refused(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    from asrn.experiments.drive import load_replay_npz, save_replay_npz
+
+    obs, act = spaces.Box(-1, 1, (3,)), spaces.Discrete(2)
+    buf = ReplayBuffer(8, obs, act)
+    save_replay_npz(buf, tmp_path / "good.npz")
+    with np.load(tmp_path / "good.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["observations"] = np.array([{"payload": "code"}] * 8, dtype=object)  # loading would unpickle
+    np.savez(tmp_path / "evil.npz", **arrays)
+    with pytest.raises(ValueError, match="allow_pickle"):
+        load_replay_npz(ReplayBuffer(8, obs, act), tmp_path / "evil.npz")
+    arrays["pos"] = np.array(99)
+    arrays["observations"] = buf.observations
+    np.savez(tmp_path / "past.npz", **arrays)
+    with pytest.raises(ValueError, match="pos"):
+        load_replay_npz(ReplayBuffer(8, obs, act), tmp_path / "past.npz")
+
+
+@pytest.mark.deep
+@pytest.mark.parametrize(
+    "name", ["/etc/passwd", "../model-000000001.zip", "model-000000001.zip/../../x", "replay-000000001.npz", 7, None]
+)
+def test_checkpoint_names_from_state_must_be_plain_names_inside_the_run(tmp_path, name):
+    pytest.importorskip("stable_baselines3")
+    from asrn.experiments.drive import _checkpoint_file
+
+    with pytest.raises(ValueError, match="unexpected model file"):
+        _checkpoint_file(tmp_path, name, "model")
+
+
+@pytest.mark.deep
+def test_a_linked_checkpoint_file_is_refused(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from asrn.experiments.drive import _checkpoint_file
+
+    (tmp_path / "elsewhere.zip").write_bytes(b"PK")
+    (tmp_path / "model-000000001.zip").symlink_to(tmp_path / "elsewhere.zip")
+    with pytest.raises(ValueError, match="missing or not a plain file"):
+        _checkpoint_file(tmp_path, "model-000000001.zip", "model")
+    (tmp_path / "model-000000002.zip").write_bytes(b"PK")
+    assert _checkpoint_file(tmp_path, "model-000000002.zip", "model").name == "model-000000002.zip"
