@@ -112,6 +112,11 @@ def _spec_file(tmp_path, content: bytes, name: str = "spec.toml"):
         (b'experiment = "probe"\nseeds = [0]\n[params]\nlabel = 3', "params.label: must be of type str"),
         (b'experiment = "probe"\nseeds = [0]\n[params]\nloc = nan', "params.loc: must be finite"),
         (b'experiment = "probe"\nseeds = [0]\n[grid]\nloc = { start = 0, stop = inf, num = 3 }', "must be finite"),
+        (b'experiment = "probe"\nseeds = [0]\nname = 1979-05-27T07:32:00Z', "name: must be a string"),
+        (b'experiment = "probe"\nseeds = [1979-05-27]', "seeds: every seed must be a non-negative integer"),
+        (b'experiment = "probe"\nseeds = [0]\n[params]\nloc = 07:32:00', "params.loc: must be of type float"),
+        (b'experiment = "probe"\nseeds = [0]\n[grid]\nlabel = [[1], [2]]', "grid.label: must be of type str"),
+        (b'experiment = "probe"\nseeds = [0]\n[grid]\nloc = [{ a = 1 }]', "grid.loc: must be of type float"),
     ],
 )
 def test_bad_spec_files_are_named_in_one_line(tmp_path, content, match):

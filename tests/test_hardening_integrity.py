@@ -171,3 +171,35 @@ def test_an_unfinished_sweep_has_no_table_to_report(tmp_path, monkeypatch):
     (out / "results.csv").unlink()
     code, _, err = cli(["report", str(out)])
     assert code == 2 and "has no results table yet" in error_line(err)
+
+
+def _forge(out, edit_manifest, edit_table=lambda text: text):
+    """A manifest and table edited together, their digests recomputed: what a forger would do."""
+    import hashlib
+
+    from asrn.sweep.spec import canonical_json
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    edit_manifest(manifest)
+    manifest["spec_digest"] = hashlib.sha256(canonical_json(manifest["spec"]).encode()).hexdigest()
+    text = edit_table((out / "results.csv").read_text())
+    (out / "results.csv").write_text(text)
+    manifest["results"] = {"sha256": hashlib.sha256(text.encode()).hexdigest(), "rows": text.count("\n") - 1}
+    (out / "manifest.json").write_text(json.dumps(manifest))
+
+
+@pytest.mark.parametrize(
+    ("edit_manifest", "edit_table", "message"),
+    [
+        (lambda m: m["columns"].pop("cell"), lambda t: t, "lacks the table's fixed columns"),
+        (lambda m: m["columns"].update(seed="str"), lambda t: t, "lacks the table's fixed columns"),
+        (lambda m: None, lambda t: t.replace(",ok,", ",maybe,", 1), "unit, cell, seed or status is missing"),
+        (lambda m: None, lambda t: t.replace("c0-s0,0,0", "c0-s0,,0", 1), "unit, cell, seed or status is missing"),
+        (lambda m: None, lambda t: t + "c9-s9,9\n", "row 8: 2 cells"),
+    ],
+)
+def test_a_forged_manifest_and_table_cannot_crash_the_report(finished, edit_manifest, edit_table, message):
+    out, _ = finished
+    _forge(out, edit_manifest, edit_table)
+    code, _, err = cli(["report", str(out)])
+    assert code == 2 and message in error_line(err), err

@@ -391,6 +391,7 @@ def read_manifest(out: str | os.PathLike[str]) -> dict[str, Any]:
 _MANIFEST_TYPES = {"spec": dict, "spec_digest": str, "asrn_version": str, "n_cells": int, "n_units": int}
 _SPEC_TYPES = {"experiment": str, "name": str, "description": str, "seeding": str, "params": dict, "grid": dict}
 _COLUMN_TYPES = ("int", "float", "bool", "str")
+_FIXED_COLUMNS = {"unit": "str", "cell": "int", "seed": "int", "status": "str", "error": "str"}
 
 
 def _manifest_problem(m: dict[str, Any]) -> str:
@@ -420,6 +421,10 @@ def _manifest_problem(m: dict[str, Any]) -> str:
         isinstance(columns, dict) and all(isinstance(k, str) and v in _COLUMN_TYPES for k, v in columns.items())
     ):
         return "columns is not a mapping of column names to int, float, bool or str"
+    if columns is not None:
+        required = {**_FIXED_COLUMNS, **{k: columns.get(k) for k in spec["grid"] if k in columns}}
+        if any(columns.get(k) != tp for k, tp in required.items()) or not set(spec["grid"]) <= set(columns):
+            return "columns lacks the table's fixed columns (unit, cell, seed, status, error) or a grid key"
     results = m.get("results")
     if results is not None and not (
         isinstance(results, dict) and isinstance(results.get("sha256"), str) and _is_int(results.get("rows"))
@@ -724,6 +729,8 @@ def _parse_table(path: Path, data: bytes, types: dict[str, str]) -> list[dict[st
                         f"{shown}, row {i}, column {clean_terminal(column)!r}: {clean_terminal(_short(cell))} "
                         f"is not a {types[column]}"
                     ) from None
+            if None in (row["unit"], row["cell"], row["seed"]) or row["status"] not in ("ok", "failed"):
+                raise SweepDirError(f"{shown}, row {i}: unit, cell, seed or status is missing or unknown")
             rows.append(row)
     except csv.Error as err:
         raise SweepDirError(f"{shown} is not a readable CSV table: {err}") from None
