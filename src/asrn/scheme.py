@@ -49,7 +49,7 @@ from asrn._io import read_json, write_json_atomic
 from asrn._validate import check_choice, check_finite_array, check_int, check_real
 
 BINNINGS = ("quantile", "uniform")
-REFITS = ("frozen", "window")
+REFITS = ("frozen", "window", "periodic")
 STATE_FORMAT = "asrn-state"
 STATE_VERSION = 2
 """Version 2 adds the noise statistics (``noised``, ``noise_var_sum``); version 1 states still load."""
@@ -254,11 +254,17 @@ class ASRNConfig:
     """Rewards passed through unrecorded before calibration starts."""
     refit: str = "frozen"
     """``"frozen"``: fit once (the paper). ``"window"``: refit on a moving window of recent pairs,
-    for environments that change after the calibration period (a limit the paper names)."""
+    for environments that change after the calibration period (a limit the paper names), noising
+    throughout. ``"periodic"``: every ``period`` rewards, counted from the start of the previous
+    calibration, the paper's procedure starts over (``K`` rewards recorded un-noised, one passed
+    unchanged at the fit, then the new fit applies)."""
     window: int | None = None
     """With ``refit="window"``: how many recent pairs a refit uses (default: ``calibration``)."""
     refit_interval: int | None = None
     """With ``refit="window"``: rewards between refits (default: ``window``)."""
+    period: int | None = None
+    """With ``refit="periodic"`` (required there): ``P > calibration + 1`` rewards from the start of
+    one calibration to the start of the next."""
     uniform_sigma: float | None = None
     """A control, not ASRN: after the fit every bin's noise is this one sigma instead of ``N_b``.
     With the sigma set to the RMS noise ASRN added (:attr:`ASRN.noise_rms`) it is the
@@ -276,10 +282,16 @@ class ASRNConfig:
             check_int("window", self.window, minimum=self.n_bins, strict=True)
         if self.refit_interval is not None:
             check_int("refit_interval", self.refit_interval, minimum=1, strict=True)
-        if self.refit == "frozen":
+        if self.refit != "window":
             for name in ("window", "refit_interval"):
                 if getattr(self, name) is not None:
-                    raise ValueError(f"{name} applies to refit='window' only; refit is 'frozen'")
+                    raise ValueError(f"{name} applies to refit='window' only; refit is {self.refit!r}")
+        if self.refit == "periodic":
+            if self.period is None:
+                raise ValueError("refit='periodic' needs period (rewards between calibrations, > calibration + 1)")
+            check_int("period", self.period, minimum=self.calibration + 2, strict=True)
+        elif self.period is not None:
+            raise ValueError(f"period applies to refit='periodic' only; refit is {self.refit!r}")
         if self.uniform_sigma is not None:
             check_real("uniform_sigma", self.uniform_sigma, low=0.0)
 
@@ -318,6 +330,8 @@ class ASRN:
         self._r: list[float] = []
         self._fit: ASRNFit | None = None
         self._since_fit = 0
+        self._start = self.config.wait
+        """Rewards seen when the current calibration began (``refit="periodic"`` starts over)."""
         self.noised = 0
         """Rewards noised so far (the apply phase)."""
         self.noise_var_sum = 0.0
@@ -340,7 +354,7 @@ class ASRN:
     def fitted(self) -> ASRNFit:
         """The fitted state. Raises :class:`ValueError` before calibration has ended."""
         if self._fit is None:
-            remaining = self.config.wait + self.config.calibration + 1 - self.seen
+            remaining = self._start + self.config.calibration + 1 - self.seen
             raise ValueError(
                 f"ASRN is not calibrated yet: {remaining} more reward(s) are needed "
                 f"(wait={self.config.wait}, calibration={self.config.calibration})"
@@ -420,7 +434,7 @@ class ASRN:
         cfg = self.config
         n = len(r)
         if self._fit is None:
-            boundary = cfg.wait + cfg.calibration
+            boundary = self._start + cfg.calibration
             if self.seen < cfg.wait:
                 take = min(n - i, cfg.wait - self.seen)
             elif self.seen < boundary:
@@ -436,6 +450,8 @@ class ASRN:
             return i + take
         if cfg.refit == "frozen":
             take = n - i
+        elif cfg.refit == "periodic":
+            take = min(n - i, self._start + cfg.period - self.seen)
         else:
             take = min(n - i, cfg.interval - self._since_fit)
         seg = slice(i, i + take)
@@ -448,6 +464,8 @@ class ASRN:
             self._since_fit += take
             if self._since_fit >= cfg.interval:
                 self._refit()
+        if cfg.refit == "periodic" and self.seen == self._start + cfg.period:
+            self._start, self._fit = self.seen, None  # the procedure starts over
         return i + take
 
     def _refit(self) -> None:
@@ -459,7 +477,7 @@ class ASRN:
         if cfg.uniform_sigma is not None:
             self._fit = ASRNFit(edges=self._fit.edges, S=self._fit.S, N=np.full_like(self._fit.S, cfg.uniform_sigma))
         self._since_fit = 0
-        if cfg.refit == "frozen":
+        if cfg.refit != "window":
             self._v, self._r = [], []
 
     # -- persistence -------------------------------------------------------------------------
@@ -478,6 +496,7 @@ class ASRN:
             "rng": _rng_state(self.rng),
             "noised": self.noised,
             "noise_var_sum": self.noise_var_sum,
+            "start": self._start,
         }
 
     @classmethod
@@ -492,6 +511,7 @@ class ASRN:
             scheme._r = [float(x) for x in state["buffer_r"]]
             scheme._fit = None if state["fit"] is None else ASRNFit.from_dict(state["fit"])
             scheme.noised = check_int("noised", state.get("noised", 0), minimum=0)
+            scheme._start = check_int("start", state.get("start", config.wait), minimum=config.wait)
             scheme.noise_var_sum = check_real("noise_var_sum", state.get("noise_var_sum", 0.0), low=0.0)
         except (KeyError, TypeError) as err:
             raise ValueError(f"ASRN state is incomplete or malformed: {err!r}") from err
@@ -507,11 +527,11 @@ class ASRN:
         check_finite_array("buffer_r", self._r)
         if any(x < 0 for x in self._v):
             raise ValueError("buffer_v: update magnitudes must be >= 0")
-        boundary = cfg.wait + cfg.calibration
+        boundary = self._start + cfg.calibration
         if self._fit is None:
             if self.seen > boundary:
                 raise ValueError(f"seen: {self.seen} rewards is past calibration ({boundary}) but the state has no fit")
-            expected = max(0, self.seen - cfg.wait)
+            expected = max(0, self.seen - self._start)
             if len(self._v) != expected:
                 raise ValueError(f"buffer_v: holds {len(self._v)} pairs, {expected} expected after {self.seen} rewards")
             return
@@ -519,7 +539,7 @@ class ASRN:
             raise ValueError(f"fit: has {self._fit.n_bins} bins, the config says n_bins={cfg.n_bins}")
         if self.seen <= boundary:
             raise ValueError(f"seen: {self.seen} rewards is not past calibration ({boundary}) but the state has a fit")
-        limit = 0 if cfg.refit == "frozen" else cfg.window_size + cfg.interval
+        limit = cfg.window_size + cfg.interval if cfg.refit == "window" else 0
         if len(self._v) > limit:
             raise ValueError(f"buffer_v: overfull, {len(self._v)} pairs where at most {limit} are kept")
         if cfg.refit == "window" and self._since_fit > cfg.interval:
@@ -540,21 +560,24 @@ class ASRNBatch:
     """``n`` independent ASRN instances stepped in lockstep: each sees one reward per step.
 
     The vectorised form used when many agents learn side by side (every agent owns its own
-    calibration and fit, all agents are in the same phase at every step). Supports the frozen
-    fit only; per-learner refitting lives in :class:`ASRN`.
+    calibration and fit, all agents are in the same phase at every step), with every refit
+    strategy of :class:`ASRN` and the same draws: with ``n = 1`` it is :class:`ASRN`.
     """
 
     def __init__(self, n: int, config: ASRNConfig, rng: np.random.Generator):
         self.n = check_int("n", n, minimum=1)
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {rng!r}")
-        if config.refit != "frozen":
-            raise ValueError("ASRNBatch supports refit='frozen' only; use one ASRN per learner for 'window'")
         self.config = config
         self.rng = rng
         self.seen = 0
-        self._v = np.empty((config.calibration, self.n))
-        self._r = np.empty((config.calibration, self.n))
+        capacity = config.window_size if config.refit == "window" else config.calibration
+        self._v = np.empty((capacity, self.n))
+        self._r = np.empty((capacity, self.n))
+        self._count = 0
+        """Pairs recorded since the buffer was last emptied (the window keeps only the last ones)."""
+        self._start = config.wait
+        self._since_fit = 0
         self.fitted: ASRNFit | None = None
 
     @property
@@ -570,20 +593,45 @@ class ASRNBatch:
             raise ValueError(f"v and r must have shape ({self.n},), got {v.shape} and {r.shape}")
         if np.any(v < 0):
             raise ValueError("v (update magnitudes) must be >= 0")
-        t = self.seen - cfg.wait
+        t = self.seen - self._start
         self.seen += 1
+        if cfg.refit == "periodic" and t == cfg.period:
+            self._start, t, self.fitted = self.seen - 1, 0, None  # the procedure starts over
         if self.fitted is not None:
             scale = noise_std(v, self.fitted)
-            return _finite_noised(r + scale * self.rng.standard_normal(self.n))
+            out = _finite_noised(r + scale * self.rng.standard_normal(self.n))
+            if cfg.refit == "window":
+                self._record(v, r)
+                self._since_fit += 1
+                if self._since_fit == cfg.interval:
+                    self._refit()
+            return out
         if 0 <= t < cfg.calibration:
-            self._v[t] = v
-            self._r[t] = r
+            self._record(v, r)
         elif t == cfg.calibration:
             # The fit happens at the reward after the K calibration rewards, which passes unchanged.
-            self.fitted = fit(self._v.T, self._r.T, cfg.n_bins, cfg.binning)
-            if cfg.uniform_sigma is not None:
-                self.fitted = ASRNFit(self.fitted.edges, self.fitted.S, np.full_like(self.fitted.S, cfg.uniform_sigma))
+            self._refit()
         return r
+
+    def _record(self, v: np.ndarray, r: np.ndarray) -> None:
+        row = self._count % self._v.shape[0]
+        self._v[row] = v
+        self._r[row] = r
+        self._count += 1
+
+    def _refit(self) -> None:
+        """Fit on the last pairs recorded, in arrival order (the window's oldest first)."""
+        cfg = self.config
+        capacity = self._v.shape[0]
+        order = np.arange(min(self._count, capacity))
+        if self._count > capacity:
+            order = np.roll(order, -(self._count % capacity))
+        self.fitted = fit(self._v[order].T, self._r[order].T, cfg.n_bins, cfg.binning)
+        if cfg.uniform_sigma is not None:
+            self.fitted = ASRNFit(self.fitted.edges, self.fitted.S, np.full_like(self.fitted.S, cfg.uniform_sigma))
+        self._since_fit = 0
+        if cfg.refit != "window":
+            self._count = 0
 
 
 # --------------------------------------------------------------------------------------------
