@@ -56,7 +56,7 @@ def test_fit_equals_scheme_fit(binning, K, B):
 
 
 def test_bin_rule_equals_scheme_bin_index():
-    from asrn.learners.fast import _bin_of
+    from asrn.learners.fast._kernel_fit import bin_of as _bin_of
     from asrn.scheme import bin_index
 
     # Equal edges (a deterministic arm's v = 0 repeated): v lands in the last of them.
@@ -234,8 +234,8 @@ def test_bad_input_is_refused():
         simulate(config, FIG2_ARMS, 0, 10)
     with pytest.raises(ValueError, match="record"):
         simulate(config, FIG2_ARMS, 1, 10, record="all")
-    with pytest.raises(ValueError, match="frozen"):
-        simulate(config, FIG2_ARMS, 1, 10, asrn=ASRNConfig(calibration=10, refit="window"))
+    with pytest.raises(ValueError, match="stride"):
+        simulate(config, FIG2_ARMS, 1, 10, record="trace", stride=2)
     with pytest.raises(ValueError, match="arms"):
         simulate(config, [], 1, 10)
 

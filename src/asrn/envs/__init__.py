@@ -37,5 +37,6 @@ _register(
 )
 _register("asrn/DeepBandit-v0", "asrn.envs.deep_bandit:DeepBanditEnv")
 _register("asrn/ContinuousDeepBandit-v0", "asrn.envs.deep_bandit:ContinuousDeepBanditEnv")
+_register("asrn/KArmedBandit-v0", "asrn.envs.karmed:KArmedBanditEnv")
 
 __all__ = ["ENV_IDS", "LEFT", "RIGHT", "BanditArms", "TwoArmedBanditEnv", "VectorBandit"]

@@ -1,4 +1,7 @@
-"""The two-armed Gaussian bandit of the paper, as a Gymnasium env and in vectorised form."""
+"""The two-armed Gaussian bandit of the paper, as a Gymnasium env and in vectorised form.
+
+The k-armed generalisation, with arms that switch or drift, is :mod:`asrn.envs.karmed`.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 from asrn._validate import check_int, check_real
+from asrn.envs.karmed import VectorKArmedBandit
 
 LEFT, RIGHT = 0, 1
 """Arm indices: left is the "boring" arm, right the "interesting" one."""
@@ -96,22 +100,11 @@ class TwoArmedBanditEnv(gym.Env[np.int64, np.int64]):
         return np.int64(0), reward, False, truncated, {"arm_mean": float(self._mu[a])}
 
 
-class VectorBandit:
+class VectorBandit(VectorKArmedBandit):
     """Many independent copies of the bandit, one per agent, stepped together.
 
     ``pull(actions)`` returns one reward per agent, drawn from this object's own generator. With
     one agent it draws exactly what :class:`TwoArmedBanditEnv` draws for the same generator.
+    ``arms`` may also be a :class:`asrn.envs.karmed.KArms` (k arms, switches, drift): this is
+    :class:`asrn.envs.karmed.VectorKArmedBandit` under its two-armed name.
     """
-
-    def __init__(self, n_agents: int, arms: BanditArms, rng: np.random.Generator):
-        self.n_agents = check_int("n_agents", n_agents, minimum=1)
-        self.arms = arms
-        self.rng = rng
-        self._mu = arms.mu
-        self._sigma = arms.sigma
-
-    def pull(self, actions: np.ndarray) -> np.ndarray:
-        actions = np.asarray(actions)
-        if actions.shape != (self.n_agents,):
-            raise ValueError(f"actions must have shape ({self.n_agents},), got {actions.shape}")
-        return self._mu[actions] + self._sigma[actions] * self.rng.standard_normal(self.n_agents)

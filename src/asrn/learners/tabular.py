@@ -1,5 +1,9 @@
 """The tabular Q-learner of the paper's bandit experiments, with optional per-agent ASRN.
 
+It plays the two-armed bandit of the paper (:class:`asrn.envs.bandit.BanditArms`) or a k-armed
+one, fixed or changing (:class:`asrn.envs.karmed.KArms`, SPEC section 6); with two arms both
+give the same numbers.
+
 Two forms with one semantics:
 
 - :class:`TabularQAgent`: one agent, one pull per Python call: the plain reference learner, a
@@ -12,15 +16,17 @@ identical records.
 Each pull (SPEC section 2):
 
 1. ``epsilon <- epsilon * epsilon_decay``; with probability ``epsilon`` an arm uniformly at
-   random, else greedy: right iff ``Q_right > Q_left`` (a tie goes left);
+   random, else greedy: the highest Q, a tie to the lowest index (two arms: right iff
+   ``Q_right > Q_left``, a tie goes left);
 2. the arm pays a reward ``r``;
 3. ``v = |alpha * delta|`` with ``delta = r + gamma * B - Q(a)`` from the raw reward, where the
    bootstrap ``B`` is ``Q(a)`` itself (``bootstrap="self"``, the reference program) or
    ``max_a' Q(a')`` (``"max"``, the paper's eq. 5);
 4. ASRN (when on) turns ``r`` into ``r'`` given ``v``; ``Q(a) <- Q(a) + alpha (r' + gamma B - Q(a))``.
 
-Recorded per pull: the raw reward, the greedy preference *before* the update (whatever
-exploration did), the loss ``|Q_new - Q_old|`` of the update made, and optionally Q after it.
+Recorded per pull: the raw reward, the greedy choice *before* the update (whatever exploration
+did: ``greedy``, and ``prefers_right`` for arm 1), the currently best arm (``best_arm``), the loss
+``|Q_new - Q_old|`` of the update made, and optionally Q after it.
 """
 
 from __future__ import annotations
@@ -32,12 +38,13 @@ import numpy as np
 
 from asrn._validate import check_choice, check_int, check_real
 from asrn.envs.bandit import RIGHT, BanditArms, VectorBandit
+from asrn.envs.karmed import KArms, as_karms
 from asrn.experiments.bandit.fig2 import FIG2
 from asrn.scheme import ASRN, ASRNBatch, ASRNConfig
 
 BOOTSTRAPS = ("self", "max")
 INITS = ("optimal", "zeros", "random")
-RECORDS = ("reward", "prefers_right", "loss", "q")
+RECORDS = ("reward", "prefers_right", "loss", "q", "greedy", "best_arm")
 
 
 @dataclass(frozen=True)
@@ -71,21 +78,22 @@ class TabularConfig:
         check_real("init_scale", self.init_scale, low=0.0)
 
 
-def optimal_q(config: TabularConfig, arms: BanditArms) -> np.ndarray:
-    """The fixed point of the update for the true arm means: the Q of a trained agent."""
-    mu = arms.mu
+def optimal_q(config: TabularConfig, arms: BanditArms | KArms) -> np.ndarray:
+    """The fixed point of the update for the (first) true arm means: the Q of a trained agent."""
+    mu = np.asarray(arms.mu, dtype=np.float64)
     if config.bootstrap == "self":
         return mu / (1.0 - config.gamma)
     return mu + config.gamma * mu.max() / (1.0 - config.gamma)
 
 
-def initial_q(config: TabularConfig, arms: BanditArms, n_agents: int, rng: np.random.Generator) -> np.ndarray:
-    """Initial Q-tables, shape ``(n_agents, 2)``."""
+def initial_q(config: TabularConfig, arms: BanditArms | KArms, n_agents: int, rng: np.random.Generator) -> np.ndarray:
+    """Initial Q-tables, shape ``(n_agents, k)``."""
+    k = len(arms.mu)
     if config.init == "optimal":
         return np.tile(optimal_q(config, arms), (n_agents, 1))
     if config.init == "zeros":
-        return np.zeros((n_agents, 2))
-    return config.init_scale * rng.standard_normal((n_agents, 2))
+        return np.zeros((n_agents, k))
+    return config.init_scale * rng.standard_normal((n_agents, k))
 
 
 def spawn_streams(seed: int | np.random.SeedSequence) -> tuple[np.random.Generator, ...]:
@@ -96,7 +104,7 @@ def spawn_streams(seed: int | np.random.SeedSequence) -> tuple[np.random.Generat
 
 @dataclass
 class TabularRun:
-    """Per-pull records of a run, each of shape ``(n_pulls, n_agents)`` (``q``: ``(..., 2)``).
+    """Per-pull records of a run, each of shape ``(n_pulls, n_agents)`` (``q``: ``(..., k)``).
 
     A record not asked for is ``None``. ``q_final`` (``(n_agents, 2)``) is always kept.
     """
@@ -106,6 +114,8 @@ class TabularRun:
     loss: np.ndarray | None
     q: np.ndarray | None
     q_final: np.ndarray
+    greedy: np.ndarray | None = None
+    best_arm: np.ndarray | None = None
 
     @property
     def final_prefers_right(self) -> np.ndarray:
@@ -113,9 +123,19 @@ class TabularRun:
         return self.q_final[:, RIGHT] > self.q_final[:, 0]
 
 
+def _allocate(record: tuple[str, ...], n_pulls: int, n_agents: int, k: int) -> dict[str, Any]:
+    out: dict[str, Any] = {name: None for name in RECORDS}
+    dtypes = {"prefers_right": bool, "greedy": np.int64, "best_arm": np.int64}
+    for name in record:
+        check_choice("record", name, RECORDS)
+        shape = (n_pulls, n_agents, k) if name == "q" else (n_pulls, n_agents)
+        out[name] = np.empty(shape, dtype=dtypes.get(name, np.float64))
+    return out
+
+
 def run_tabular(
     config: TabularConfig,
-    arms: BanditArms,
+    arms: BanditArms | KArms,
     n_agents: int,
     n_pulls: int,
     seed: int | np.random.SeedSequence = 0,
@@ -129,43 +149,35 @@ def run_tabular(
     """
     n_agents = check_int("n_agents", n_agents, minimum=1)
     n_pulls = check_int("n_pulls", n_pulls, minimum=1)
-    for name in record:
-        check_choice("record", name, RECORDS)
+    k = as_karms(arms).k
+    out = _allocate(tuple(record), n_pulls, n_agents, k)
     env_rng, agent_rng, noise_rng = spawn_streams(seed)
     bandit = VectorBandit(n_agents, arms, env_rng)
     q = initial_q(config, arms, n_agents, agent_rng)
     scheme = None if asrn is None else ASRNBatch(n_agents, asrn, noise_rng)
-    out: dict[str, Any] = {name: None for name in RECORDS}
-    for name in record:
-        shape = (n_pulls, n_agents, 2) if name == "q" else (n_pulls, n_agents)
-        out[name] = np.empty(shape, dtype=bool if name == "prefers_right" else np.float64)
     rows = np.arange(n_agents)
     eps = config.epsilon
     alpha, gamma = config.alpha, config.gamma
     for t in range(n_pulls):
         eps *= config.epsilon_decay
         explore = agent_rng.random(n_agents) < eps
-        random_arm = agent_rng.integers(0, 2, n_agents)
-        greedy = q[:, 1] > q[:, 0]
-        arm = np.where(explore, random_arm, greedy.astype(np.int64))
+        random_arm = agent_rng.integers(0, k, n_agents)
+        greedy = np.argmax(q, axis=1)
+        if out["best_arm"] is not None:
+            out["best_arm"][t] = bandit.best_arm()
+        arm = np.where(explore, random_arm, greedy)
         r = bandit.pull(arm)
         q_a = q[rows, arm]
         boot = q_a if config.bootstrap == "self" else q.max(axis=1)
         target_rest = gamma * boot - q_a
-        if scheme is not None:
-            r_used = scheme(np.abs(alpha * (r + target_rest)), r)
-        else:
-            r_used = r
+        r_used = r if scheme is None else scheme(np.abs(alpha * (r + target_rest)), r)
         step = alpha * (r_used + target_rest)
         q[rows, arm] = q_a + step
-        if out["reward"] is not None:
-            out["reward"][t] = r
-        if out["prefers_right"] is not None:
-            out["prefers_right"][t] = greedy
+        for name, value in (("reward", r), ("prefers_right", greedy == RIGHT), ("greedy", greedy), ("q", q)):
+            if out[name] is not None:
+                out[name][t] = value
         if out["loss"] is not None:
             out["loss"][t] = np.abs(step)
-        if out["q"] is not None:
-            out["q"][t] = q
     return TabularRun(q_final=q, **out)
 
 
@@ -176,13 +188,13 @@ class TabularQAgent:
     >>> agent = TabularQAgent(TabularConfig(), BanditArms(), seed=0)
     >>> record = agent.pull()
     >>> sorted(record)
-    ['arm', 'loss', 'prefers_right', 'q', 'reward']
+    ['arm', 'greedy', 'loss', 'prefers_right', 'q', 'reward']
     """
 
     def __init__(
         self,
         config: TabularConfig,
-        arms: BanditArms,
+        arms: BanditArms | KArms,
         seed: int | np.random.SeedSequence = 0,
         asrn: ASRNConfig | None = None,
     ):
@@ -192,14 +204,29 @@ class TabularQAgent:
         self.q = initial_q(config, arms, 1, self.agent_rng)[0]
         self.epsilon = config.epsilon
         self.asrn = None if asrn is None else ASRN(asrn, noise_rng)
-        self._mu = arms.mu.tolist()
-        self._sigma = arms.sigma.tolist()
+        spec = as_karms(arms)
+        self._k = spec.k
+        # Fixed arms draw directly (the per-step yardstick stays lean); changing ones go through
+        # the vector bandit, which draws the same numbers.
+        self._bandit = VectorBandit(1, spec, self.env_rng) if spec.changing else None
+        self._mu = list(spec.mu)
+        self._sigma = list(spec.sigma)
+
+    def greedy(self) -> int:
+        """The greedy arm: the highest Q, a tie to the lowest index."""
+        return int(self.q[1] > self.q[0]) if self._k == 2 else int(np.argmax(self.q))
 
     def act(self) -> int:
         self.epsilon *= self.config.epsilon_decay
         explore = self.agent_rng.random() < self.epsilon
-        random_arm = int(self.agent_rng.integers(0, 2))
-        return random_arm if explore else int(self.q[1] > self.q[0])
+        random_arm = int(self.agent_rng.integers(0, self._k))
+        return random_arm if explore else self.greedy()
+
+    def draw(self, arm: int) -> float:
+        """The reward of pulling ``arm`` (then the arms switch or drift, if they do)."""
+        if self._bandit is not None:
+            return float(self._bandit.pull(np.array([arm]))[0])
+        return self._mu[arm] + self._sigma[arm] * float(self.env_rng.standard_normal(1)[0])
 
     def update(self, arm: int, reward: float) -> float:
         """Learn from one reward; return the loss ``|Q_new - Q_old|`` of the update made."""
@@ -215,8 +242,9 @@ class TabularQAgent:
 
     def pull(self) -> dict[str, Any]:
         """One pull: act, draw the reward, update. Returns the pull's records."""
-        prefers_right = bool(self.q[1] > self.q[0])
+        greedy = self.greedy()
         arm = self.act()
-        reward = self._mu[arm] + self._sigma[arm] * float(self.env_rng.standard_normal(1)[0])
+        reward = self.draw(arm)
         loss = self.update(arm, reward)
-        return {"arm": arm, "reward": reward, "prefers_right": prefers_right, "loss": loss, "q": self.q.copy()}
+        record = {"arm": arm, "reward": reward, "prefers_right": greedy == RIGHT, "loss": loss}
+        return {**record, "greedy": greedy, "q": self.q.copy()}

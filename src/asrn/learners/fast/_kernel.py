@@ -1,0 +1,338 @@
+"""The simulation kernel: many independent tabular agents on k-armed bandits, with per-agent ASRN.
+
+One agent's run is a sequence of *segments*: stretches of pulls in which neither the scheme's
+phase nor the arms' piece changes. A segment runs in a tight loop of one kind (see the phase
+codes below), each loop the same inlined pull-and-update (:func:`_pull`) with its kind a
+constant, so that no pull tests which phase it is in. Between segments the agent fits ASRN (at the
+end of a calibration, or of a refit interval) or moves to the arms' next piece.
+
+Settings arrive packed in named tuples (:class:`Learner`, :class:`Arms`, :class:`Scheme`,
+:class:`Streams`, :class:`Records`), which numba passes as plain structs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from asrn.learners.fast._kernel_fit import fit_into
+from asrn.learners.fast._rng import normal, seed_agent, uniform
+
+PLAIN, RECORD, NOISED, NOISED_RECORD = 0, 1, 2, 3
+"""Segment kinds: rewards pass unchanged; pass unchanged and are recorded for a fit; are noised;
+are noised and recorded (the moving window)."""
+FROZEN, WINDOW, PERIODIC = 0, 1, 2
+"""Refit strategies (:data:`asrn.scheme.REFITS`)."""
+INIT_TABLE, INIT_ZEROS, INIT_RANDOM = 0, 1, 2
+
+
+class Learner(NamedTuple):
+    alpha: float
+    gamma: float
+    eps0: float
+    decay: float
+    boot_max: bool
+    init_mode: int
+    init_scale: float
+    q_init: np.ndarray
+    """``(cells, k)``: the starting Q of every agent of a cell with ``init_mode == INIT_TABLE``."""
+
+
+class Arms(NamedTuple):
+    mu: np.ndarray
+    """``(cells, pieces, k)``: arm means of each piece."""
+    sigma: np.ndarray
+    """``(cells, pieces, k)``: arm standard deviations of each piece."""
+    starts: np.ndarray
+    """``(pieces,)`` int64: first pull of each piece; ``starts[0] == 0``."""
+    drift: float
+    """Standard deviation of every arm mean's random-walk step after each pull (0: none)."""
+    agents_per_cell: int
+
+
+class Scheme(NamedTuple):
+    on: bool
+    calibration: int
+    n_bins: int
+    wait: int
+    uniform: bool
+    refit: int
+    capacity: int
+    """Pairs a fit uses: ``calibration``, or the window."""
+    interval: int
+    """``WINDOW``: noised rewards between refits."""
+    period: int
+    """``PERIODIC``: rewards from one calibration's start to the next."""
+    uniform_sigma: float
+    """>= 0: the ``uniform_sigma`` control, every bin's noise this one sigma; < 0: ASRN's ``N_b``."""
+
+
+class Streams(NamedTuple):
+    root0: np.uint64
+    root1: np.uint64
+    agent_offset: int
+    """Global index of the first agent simulated (for chunked runs)."""
+
+
+class Records(NamedTuple):
+    mode: int
+    """0 final, 1 summary, 2 trace."""
+    block_size: int
+    stride: int
+    """Pulls per summary bin."""
+    track_best: bool
+    q_final: np.ndarray  # (agents, k)
+    best_final: np.ndarray  # (agents,) the best arm after the last pull
+    n_right: np.ndarray  # (blocks, bins): greedy choice is arm 1
+    loss_right: np.ndarray  # (blocks, bins)
+    loss_left: np.ndarray  # (blocks, bins)
+    n_best: np.ndarray  # (blocks, bins) with track_best: greedy choice is the current best arm
+    regret: np.ndarray  # (blocks, bins) with track_best: mu_best - mu_arm
+    tr_reward: np.ndarray  # (agents, pulls), mode 2
+    tr_greedy: np.ndarray  # (agents, pulls)
+    tr_loss: np.ndarray  # (agents, pulls)
+    tr_q: np.ndarray  # (agents, pulls, k)
+    windows: np.ndarray  # (W, 2) [start, stop) pull ranges
+    win_stats: np.ndarray  # (agents, W, 4): loss sum right, n right, loss sum left, n left
+
+
+@njit
+def _argmax(x, k):
+    """Index of the largest of ``x[:k]``, ties to the lowest index (the two-armed rule)."""
+    best = 0
+    for j in range(1, k):
+        if x[j] > x[best]:
+            best = j
+    return best
+
+
+@njit
+def _pulls(kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_bins):
+    """Pulls ``t0 .. t1 - 1`` of one segment kind: the one pull-and-update of every phase.
+
+    ``st`` is the agent's state ``(eps, s0, s1, s2, s3, best, best_mu, count)``; returns it
+    updated. Within a segment every test of ``kind`` goes the same way (a predicted branch).
+    Arrays are taken out of the tuples once, before the loop, and the loop calls no function
+    that takes an array: numba would count references to it on every pull.
+    """
+    eps, s0, s1, s2, s3, best, best_mu, count = st
+    q, mu, sd, vbuf, rbuf = buf
+    k, cap = q.shape[0], vbuf.shape[0]
+    alpha, gamma, boot_max, decay = lr.alpha, lr.gamma, lr.boot_max, lr.decay
+    noised, recording = kind >= NOISED, kind == RECORD or kind == NOISED_RECORD
+    mode, stride, track_best = rec.mode, rec.stride, rec.track_best
+    n_right, loss_right, loss_left, n_best, regret = rec.n_right, rec.loss_right, rec.loss_left, rec.n_best, rec.regret
+    windows, win_stats = rec.windows, rec.win_stats
+    tr_reward, tr_greedy, tr_loss, tr_q = rec.tr_reward, rec.tr_greedy, rec.tr_loss, rec.tr_q
+    # With two arms the Q table and the arms also live in registers (the arrays stay the record):
+    # this takes the array loads off the chain of dependent work from one pull to the next.
+    q0, q1, mu0, mu1, sd0, sd1 = q[0], q[1], mu[0], mu[1], sd[0], sd[1]
+    for t in range(t0, t1):
+        eps *= decay
+        # Act: greedy is the highest Q (ties to the lowest index); one uniform decides both
+        # whether to explore and, as u / eps is then uniform on [0, 1), which of k equal parts
+        # (counted from the top, which keeps the two-armed draws).
+        if k == 2:
+            greedy = 1 if q1 > q0 else 0
+        else:
+            greedy = 0
+            for j in range(1, k):
+                if q[j] > q[greedy]:
+                    greedy = j
+        u, s0, s1, s2, s3 = uniform(s0, s1, s2, s3)
+        arm = k - 1 - min(int(u * k / eps), k - 1) if u < eps else greedy
+        # The raw reward and v = |alpha * delta| from it (paper eq. 1).
+        if k == 2:
+            q_a, mu_a, sd_a = (q1, mu1, sd1) if arm == 1 else (q0, mu0, sd0)
+        else:
+            q_a, mu_a, sd_a = q[arm], mu[arm], sd[arm]
+        r = mu_a
+        if sd_a > 0.0:
+            z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
+            r = r + sd_a * z
+        boot = q_a
+        if boot_max:
+            if k == 2:
+                boot = max(q0, q1)
+            else:
+                for j in range(k):
+                    boot = max(boot, q[j])
+        rest = gamma * boot - q_a
+        v = abs(alpha * (r + rest))
+        # ASRN: record the pair, or learn from r' ~ Normal(r, N_b^2), b the bin of v (eq. 4).
+        r_used = r
+        if noised:
+            b = 0
+            for j in range(1, n_bins):
+                b += edges[j] <= v
+            if noise[b] > 0.0:
+                z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
+                r_used = r + noise[b] * z
+        if recording:
+            vbuf[count % cap] = v
+            rbuf[count % cap] = r
+            count += 1
+        step = alpha * (r_used + rest)
+        q[arm] = q_a + step
+        if k == 2:
+            q0, q1 = (q0, q_a + step) if arm == 1 else (q_a + step, q1)
+        loss = abs(step)
+        # Records: block partial sums, per-agent window sums, traces.
+        if mode >= 1:
+            tb = t if stride == 1 else t // stride
+            if greedy == 1:
+                n_right[blk, tb] += 1
+                loss_right[blk, tb] += loss
+            else:
+                loss_left[blk, tb] += loss
+            if track_best:
+                n_best[blk, tb] += greedy == best
+                regret[blk, tb] += best_mu - mu_a
+            for w in range(windows.shape[0]):
+                if windows[w, 0] <= t < windows[w, 1]:
+                    c = 0 if greedy == 1 else 2
+                    win_stats[a, w, c] += loss
+                    win_stats[a, w, c + 1] += 1.0
+            if mode == 2:
+                tr_reward[a, t] = r
+                tr_greedy[a, t] = greedy
+                tr_loss[a, t] = loss
+                for j in range(k):
+                    tr_q[a, t, j] = q[j]
+        if drift > 0.0:
+            # The reward came from the current means; then every mean takes its step, in arm order.
+            for j in range(k):
+                z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
+                mu[j] += drift * z
+            best = 0
+            for j in range(1, k):
+                if mu[j] > mu[best]:
+                    best = j
+            best_mu = mu[best]
+            mu0, mu1 = mu[0], mu[1]
+    return eps, s0, s1, s2, s3, best, best_mu, count
+
+
+@njit(inline="always")
+def _phase(t, n_pulls, sc):
+    """The scheme's phase holding pull ``t``: ``(kind, end, fit at its end)`` (SPEC sections 1, 6).
+
+    Wait ``W`` rewards unchanged; ``K`` recorded; the fit happens at the next reward, which passes
+    unchanged; then noised: for good (frozen), until ``P`` rewards after the calibration began,
+    when it starts over (periodic), or in intervals each ending in a refit on the last pairs
+    (window).
+    """
+    if not sc.on:
+        return PLAIN, n_pulls, False
+    if t < sc.wait:
+        return PLAIN, sc.wait, False
+    start = sc.wait
+    if sc.refit == PERIODIC:
+        start = t - (t - sc.wait) % sc.period
+    c = t - start
+    if c < sc.calibration:
+        return RECORD, start + sc.calibration, True
+    if c == sc.calibration:
+        return PLAIN, t + 1, False
+    if sc.refit == FROZEN:
+        return NOISED, n_pulls, False
+    if sc.refit == PERIODIC:
+        return NOISED, start + sc.period, False
+    first = start + sc.calibration + 1
+    return NOISED_RECORD, first + ((t - first) // sc.interval + 1) * sc.interval, True
+
+
+@njit
+def _fit_buffer(vbuf, rbuf, count, sc, edges, noise):
+    """Fit on the last ``min(count, capacity)`` recorded pairs, in arrival order."""
+    cap = vbuf.shape[0]
+    if count <= cap:
+        fit_into(vbuf[:count], rbuf[:count], sc.n_bins, sc.uniform, edges, noise)
+        return
+    first = count % cap
+    v = np.concatenate((vbuf[first:], vbuf[:first]))
+    r = np.concatenate((rbuf[first:], rbuf[:first]))
+    fit_into(v, r, sc.n_bins, sc.uniform, edges, noise)
+
+
+@njit
+def _fit(vbuf, rbuf, count, sc, edges, noise):
+    """The fit at the end of a calibration or refit interval (``noise[b]`` is ``N_b`` or the control's sigma)."""
+    _fit_buffer(vbuf, rbuf, count, sc, edges, noise)
+    if sc.uniform_sigma >= 0.0:
+        noise[:] = sc.uniform_sigma
+
+
+@njit
+def _init_agent(g, cell, lr, seeds, q):
+    """The agent's generator state, after drawing its initial Q (``INIT_RANDOM``) into ``q``."""
+    s0, s1, s2, s3 = seed_agent(seeds.root0, seeds.root1, g)
+    for j in range(q.shape[0]):
+        if lr.init_mode == INIT_TABLE:
+            q[j] = lr.q_init[cell, j]
+        elif lr.init_mode == INIT_ZEROS:
+            q[j] = 0.0
+        else:
+            z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
+            q[j] = lr.init_scale * z
+    return s0, s1, s2, s3
+
+
+@njit
+def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise):
+    """All pulls of agent ``a`` (local index): segments of constant phase and piece."""
+    q, mu, sd, vbuf, rbuf = buf
+    k = q.shape[0]
+    g = seeds.agent_offset + a
+    cell = g // arms.agents_per_cell
+    s0, s1, s2, s3 = _init_agent(g, cell, lr, seeds, q)
+    mu[:] = arms.mu[cell, 0]
+    sd[:] = arms.sigma[cell, 0]
+    best = _argmax(mu, k)
+    # Explicit integer types keep one signature for every call of _pulls.
+    st = (lr.eps0, s0, s1, s2, s3, np.int64(best), mu[best], np.int64(0))
+    n_pieces = arms.starts.shape[0]
+    piece, t = 0, np.int64(0)
+    while t < n_pulls:
+        kind, phase_end, fit_after = _phase(t, n_pulls, sc)
+        switch = arms.starts[piece + 1] if piece + 1 < n_pieces else n_pulls
+        end = min(phase_end, switch, n_pulls)
+        drift, nb = arms.drift, sc.n_bins
+        st = _pulls(kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+        if fit_after and end == phase_end:
+            _fit(vbuf, rbuf, st[7], sc, edges, noise)
+            if sc.refit != WINDOW:
+                st = (st[0], st[1], st[2], st[3], st[4], st[5], st[6], np.int64(0))
+        if end == switch and piece + 1 < n_pieces:
+            piece += 1
+            mu[:] = arms.mu[cell, piece]
+            sd[:] = arms.sigma[cell, piece]
+            best = _argmax(mu, k)
+            st = (st[0], st[1], st[2], st[3], st[4], np.int64(best), mu[best], st[7])
+        t = end
+    rec.q_final[a] = q
+    rec.best_final[a] = st[5]
+
+
+@njit(parallel=True, cache=True)
+def simulate_kernel(n_pulls, lr, arms, sc, seeds, rec):
+    """Every agent of ``rec.q_final``, in blocks of ``rec.block_size`` run in parallel; each block
+    owns its rows of the partial sums, so the result does not depend on the threads."""
+    n_blocks = (rec.q_final.shape[0] + rec.block_size - 1) // rec.block_size
+    for blk in prange(n_blocks):
+        # The loop index is unsigned inside the parallel region: one integer type for both passes.
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec)
+
+
+@njit
+def _run_block(blk, n_pulls, lr, arms, sc, seeds, rec):
+    """The agents of one block, one after the other, sharing the block's work arrays."""
+    k = rec.q_final.shape[1]
+    n_agents, bs = rec.q_final.shape[0], rec.block_size
+    buf = (np.empty(k), np.empty(k), np.empty(k), np.empty(sc.capacity), np.empty(sc.capacity))
+    edges = np.zeros(sc.n_bins)
+    noise = np.zeros(sc.n_bins)
+    for a in range(blk * bs, min((blk + 1) * bs, n_agents)):
+        _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise)
