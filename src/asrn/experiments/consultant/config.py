@@ -11,7 +11,7 @@ not tuned to any outcome at sigma 10.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
@@ -37,6 +37,8 @@ class Algorithm:
     smoke: Mapping[str, Any]
     """What ``--smoke`` changes in ``hyper`` so that a few hundred steps still train."""
     variants: tuple[str, ...] = _OFF_POLICY_CONTROLS
+    variant_policy: Mapping[str, Mapping[str, Any]] = field(default_factory=lambda: MappingProxyType({}))
+    """Policy keyword arguments of a variant's own learner (QR-DQN's number of quantiles)."""
 
     @property
     def on_policy(self) -> bool:
@@ -65,6 +67,8 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
             ),
             smoke=_frozen(learning_starts=50, buffer_size=300, target_update_interval=20),
             variants=(*_OFF_POLICY_CONTROLS, "qrdqn"),
+            # 50 quantiles resolve this reward distribution; sb3-contrib's default 200 costs 8x the time here.
+            variant_policy=MappingProxyType({"qrdqn": _frozen(n_quantiles=50)}),
         ),
         "ppo": Algorithm(
             "ASRNPPO",

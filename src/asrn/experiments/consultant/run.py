@@ -66,6 +66,9 @@ def build_model(config: ConsultantConfig, variant: str, seed: int) -> Any:
 
     env = make_vec_env(config, variant, seed)
     kwargs = config.hyper()
+    extra = config.algorithm.variant_policy.get(variant)
+    if extra:
+        kwargs["policy_kwargs"] = {"net_arch": config.net_arch, **extra}
     if variant != "qrdqn":
         kwargs["record_td"] = True
         if not config.algorithm.on_policy:
