@@ -411,12 +411,17 @@ class ASRN:
         """
         if self._fit is None or self.config.refit != "frozen":
             raise ValueError("frozen_noise needs a calibrated scheme with refit='frozen'")
+        from asrn._frozen_kernel import frozen_scale  # compiled: one call instead of a dozen numpy ones
+
         v = np.asarray(v, dtype=np.float64)
-        if v.ndim != 1 or not (v.size == 0 or (v.min() >= 0.0 and np.isfinite(v.sum()))):
+        scale = np.empty(v.shape)
+        var_sum = frozen_scale(v, self._fit.edges, self._fit.N, scale) if v.ndim == 1 else -1.0
+        if var_sum < 0.0:
             raise ValueError("v (update magnitudes) must be a 1-D array of finite numbers >= 0")
-        scale = noise_std(v, self._fit)
-        self._count_noised(scale)
-        return scale * self.rng.standard_normal(scale.shape)
+        self.seen += v.size
+        self.noised += v.size
+        self.noise_var_sum += var_sum
+        return scale * self.rng.standard_normal(v.shape)
 
     def apply_frozen(self, v: Any, r: Any) -> np.ndarray:
         """``r' = r + N_b z`` for a batch (see :meth:`frozen_noise`)."""

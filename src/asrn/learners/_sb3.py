@@ -139,6 +139,7 @@ class ASRNCore:
         self.asrn_scheme = None
         self._asrn_state: dict[str, Any] | None = None
         self._noise_abs_sum, self._noise_count = 0.0, 0
+        self._noise_pending: list[np.ndarray] = []
         super().__init__(*args, **kwargs)
 
     def _asrn_setup(self) -> None:
@@ -177,9 +178,17 @@ class ASRNCore:
             if not applied:
                 return None
             noise = used - r
-        self._noise_abs_sum += float(np.abs(noise).sum())
+        # |noise| is summed at the log dump (or every 256 batches), not in the hot path.
+        self._noise_pending.append(noise)
         self._noise_count += applied
+        if len(self._noise_pending) >= 256:
+            self._sum_pending_noise()
         return noise
+
+    def _sum_pending_noise(self) -> None:
+        if self._noise_pending:
+            self._noise_abs_sum += float(np.abs(np.concatenate(self._noise_pending)).sum())
+            self._noise_pending.clear()
 
     # -- logs --------------------------------------------------------------------------------
 
@@ -195,6 +204,7 @@ class ASRNCore:
         record = self.logger.record  # type: ignore[attr-defined]
         record("asrn/calibrated", int(scheme.calibrated))
         record("asrn/seen", scheme.seen)
+        self._sum_pending_noise()
         if self._noise_count:
             record("asrn/mean_abs_noise", self._noise_abs_sum / self._noise_count)
             self._noise_abs_sum, self._noise_count = 0.0, 0
@@ -209,7 +219,7 @@ class ASRNCore:
 
     def _excluded_save_params(self) -> list[str]:
         # The scheme travels as plain JSON (``_asrn_state``), never pickled.
-        excluded = ["asrn_scheme", "asrn_config", "_last_td_tensors", "_last_td"]
+        excluded = ["asrn_scheme", "asrn_config", "_last_td_tensors", "_last_td", "_noise_pending"]
         return [*super()._excluded_save_params(), *excluded]  # type: ignore[misc]
 
     def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
@@ -278,15 +288,31 @@ class OffPolicyASRN(ASRNCore):
         """
         noise = None
         if self.asrn_scheme is not None and self.noise_timing == "replay":
-            with th.no_grad():
-                v = (target_q - current_q1).abs_().view(-1).cpu().numpy()
-            noise = self.asrn_noise(v, lambda: data.rewards.view(-1).cpu().numpy())
+            if self._asrn_on_cpu:
+                # The hot path, at every gradient step: numpy views of the target's own memory and as
+                # few calls as possible (between the forward and backward passes caches are cold, and
+                # each numpy call costs microseconds).
+                y = target_q.numpy()
+                v = np.abs(y - current_q1.detach().numpy()).ravel()
+                noise = self.asrn_noise(v, lambda: data.rewards.numpy().ravel())
+            else:
+                v = (target_q - current_q1.detach()).abs_().view(-1).cpu().numpy()
+                noise = self.asrn_noise(v, lambda: data.rewards.view(-1).cpu().numpy())
         if self.record_td:
             # Kept as tensors; turned into numpy only if someone reads ``last_td``.
-            self._last_td_tensors = (data, current_q1.detach(), target_q, noise)
+            raw_target = target_q if noise is None else target_q.clone()
+            self._last_td_tensors = (data, current_q1.detach(), raw_target, noise)
         if noise is None:
             return target_q
-        return target_q + th.from_numpy(noise.astype(np.float32)).to(target_q.device).view(-1, 1)
+        if self._asrn_on_cpu:
+            # y' = y + (r' - r) in place: the target is a fresh tensor of this step, used only by the loss.
+            y += noise.reshape(y.shape)
+            return target_q
+        return target_q + th.from_numpy(noise.astype(np.float32).reshape(-1, 1)).to(target_q.device)
+
+    @property
+    def _asrn_on_cpu(self) -> bool:
+        return self.device.type == "cpu"  # type: ignore[attr-defined]
 
     @property
     def last_td(self) -> TDBatch | None:
