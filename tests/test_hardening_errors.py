@@ -174,3 +174,31 @@ def test_os_errors_map_to_one_line_and_the_right_status():
     for code in (errno.EACCES, errno.EROFS, errno.EPERM):
         assert os_error_message(OSError(code, "denied", "/ro"))[1] == 2
     assert os_error_message(OSError(errno.EIO, "Input/output error"))[1] == 1
+
+
+NO_DEEP = """
+import sys
+for name in ("torch", "stable_baselines3", "highway_env", "sb3_contrib"):
+    sys.modules[name] = None  # as if the deep extra were not installed
+from asrn.cli import main
+codes = [main(argv) for argv in ({argvs})]
+print("codes", codes)
+"""
+
+
+def test_deep_commands_without_the_deep_extra_say_what_to_install(tmp_path):
+    import subprocess
+    import sys
+
+    argvs = [
+        ["drive", "--smoke", "--out", str(tmp_path / "d")],
+        ["consultant", "--smoke", "--out", str(tmp_path / "c")],
+        ["reproduce", "consultant", "--out", str(tmp_path / "r")],
+    ]
+    script = NO_DEEP.format(argvs=", ".join(map(repr, argvs)))
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert "codes [2, 2, 2]" in done.stdout, done.stderr
+    lines = [ln for ln in done.stderr.split("\n") if ln.strip()]
+    assert len(lines) == 3 and all("pip install 'asrn[deep]'" in ln for ln in lines), done.stderr
+    assert "Traceback" not in done.stderr
+    assert not any((tmp_path / d).exists() for d in "dcr")  # refused before writing anything
