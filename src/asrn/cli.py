@@ -16,6 +16,7 @@ from asrn._io import UsageError, clean_terminal, os_error_message
 COMMAND_MODULES = [
     "asrn.experiments.demo",
     "asrn.experiments.reproduce",
+    "asrn.experiments.studies.cli",
     "asrn.experiments.drive",
     "asrn.experiments.consultant",
     "asrn.sweep.cli",

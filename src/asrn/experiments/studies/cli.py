@@ -1,0 +1,65 @@
+"""``asrn study many-boring|long-games|changing|all --out DIR [--agents N --seed S --smoke --force]``."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from asrn._io import UsageError
+from asrn._validate import check_seed
+from asrn.experiments.studies.config import STUDIES
+
+
+def register(subparsers) -> None:
+    """Add ``asrn study`` to the command line."""
+    p = subparsers.add_parser(
+        "study",
+        help="studies beyond the paper's limits: several boring arms, long games, changing games",
+        description=(
+            "Run the studies with the compiled simulator and write, per study, DIR/<study>/ (PNG, PDF, "
+            "curves.csv, summary.json), then DIR/report.md and DIR/report.html."
+        ),
+    )
+    p.add_argument("study", choices=[*STUDIES, "all"], help="which study, or all")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--agents", default="1000", metavar="N", help="agents per run (default 1000)")
+    p.add_argument("--seed", default="0", metavar="S", help="root seed, an integer in [0, 2**63) (default 0)")
+    p.add_argument("--smoke", action="store_true", help="a seconds-long run: 50 agents, a tenth of the pulls")
+    p.add_argument("--force", action="store_true", help="replace the files an earlier asrn run wrote in DIR")
+    p.set_defaults(func=_main)
+
+
+def _options(args: argparse.Namespace) -> tuple[int, int]:
+    try:
+        agents = int(args.agents)
+    except ValueError:
+        raise UsageError(f"--agents must be an integer >= 1, got {args.agents!r}") from None
+    if agents < 1:
+        raise UsageError(f"--agents must be an integer >= 1, got {agents}")
+    try:
+        seed = check_seed(int(args.seed))
+    except ValueError:
+        raise UsageError(f"--seed must be an integer in [0, 2**63), got {args.seed!r}") from None
+    return (50 if args.smoke and args.agents == "1000" else agents), seed
+
+
+def _main(args: argparse.Namespace) -> int:
+    from asrn._io import OutputDir
+    from asrn.experiments.studies.plot import plot_study
+    from asrn.experiments.studies.report import write_studies_report
+    from asrn.experiments.studies.run import run_study
+
+    agents, seed = _options(args)
+    studies = list(STUDIES) if args.study == "all" else [args.study]
+    owner = OutputDir(args.out, force=args.force)
+    names = [f"{s}/{f}" for s in studies for f in ("curves.csv", "summary.json", f"{s}.png", f"{s}.pdf")]
+    owner.claim(*names, "report.md", "report.html")
+    start = time.perf_counter()
+    figures = {}
+    for study in studies:
+        print(f"{study}: {agents} agents per run, seed {seed}", flush=True)
+        run_study(study, owner, agents=agents, seed=seed, smoke=args.smoke, progress=lambda s: print(s, flush=True))
+        figures[study] = plot_study(study, owner)
+    md, html = write_studies_report(owner, studies, figures)
+    print(f"wrote {md} and {html} in {time.perf_counter() - start:.1f} s")
+    return 0
