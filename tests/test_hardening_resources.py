@@ -120,3 +120,21 @@ def test_big_and_nested_spec_files_are_refused_by_name(tmp_path):
 def test_report_resamples_are_bounded(tmp_path):
     code, _, err = cli(["report", str(tmp_path), "--resamples", "1000000000"])
     assert code == 2 and "--resamples must be in [1, 1000000]" in error_line(err)
+
+
+def test_the_bandit_simulator_refuses_a_run_that_cannot_fit_before_allocating():
+    from asrn.envs.bandit import BanditArms
+    from asrn.learners.fast import simulate
+    from asrn.learners.tabular import TabularConfig
+
+    start = time.perf_counter()
+    with pytest.raises(ValueError, match=r"a run of 1000000000000 agents .* needs about 21.8 TiB of memory, but"):
+        simulate(TabularConfig(), BanditArms(0.0, 0.0, 1.0, 10.0), 10**12, 10_000, seed=0)
+    with pytest.raises(ValueError, match="record='trace'.* needs about"):
+        simulate(TabularConfig(), BanditArms(0.0, 0.0, 1.0, 10.0), 10**6, 10**6, seed=0, record="trace")
+    assert time.perf_counter() - start < 2
+
+
+def test_reproduce_with_too_many_agents_is_one_line(tmp_path):
+    code, _, err = cli(["reproduce", "fig2", "--agents", "1000000000000", "--out", str(tmp_path / "o")])
+    assert code == 2 and "needs about 21.8 TiB of memory" in error_line(err)

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from asrn._validate import check_choice, check_int
+from asrn._validate import check_choice, check_int, check_memory
 from asrn.envs.bandit import BanditArms
 from asrn.envs.karmed import KArms, as_karms
 from asrn.learners.fast import _kernel as kn
@@ -225,6 +225,15 @@ def _pack_scheme(asrn: ASRNConfig | None) -> kn.Scheme:
     )
 
 
+def _memory_needed(total: int, k: int, n_pulls: int, mode: int, stride: int, track_best: bool) -> float:
+    """Bytes :func:`_records` will allocate, estimated before anything is (a user sets the sizes)."""
+    pulls = -(-n_pulls // stride)
+    blocks = min(-(-total // _SUMMARY_BLOCK), _MAX_BLOCKS) if mode >= 1 else 0
+    aggregates = blocks * pulls * 8 * (3 + 2 * track_best)
+    trace = total * n_pulls * (20 + 8 * k) if mode == 2 else 0
+    return float(total) * 8 * (k + 1) + aggregates + float(trace)
+
+
 def _records(mode: int, total: int, k: int, n_pulls: int, stride: int, track_best: bool, windows) -> kn.Records:
     """Output arrays, empty where the mode does not fill them."""
     if mode == 0:
@@ -331,8 +340,13 @@ def simulate(
     if stride > 1 and record != "summary":
         raise ValueError("stride > 1 needs record='summary'")
     cells = _cells(arms)
-    packed_arms, q_init = _pack_arms(cells, config, n_agents, agent_offset)
     mode = RECORD_MODES.index(record)
+    total = len(cells) * n_agents
+    check_memory(
+        _memory_needed(total, cells[0].k, n_pulls, mode, stride, bool(track_best)),
+        f"a run of {total} agents ({len(cells)} cell(s) x {n_agents}) x {n_pulls} pulls (record={record!r})",
+    )
+    packed_arms, q_init = _pack_arms(cells, config, n_agents, agent_offset)
     rec = _records(mode, len(cells) * n_agents, cells[0].k, n_pulls, stride, bool(track_best), windows)
     root0, root1 = root_key(seed)
     streams = kn.Streams(root0, root1, agent_offset)
