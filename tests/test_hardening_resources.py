@@ -138,3 +138,23 @@ def test_the_bandit_simulator_refuses_a_run_that_cannot_fit_before_allocating():
 def test_reproduce_with_too_many_agents_is_one_line(tmp_path):
     code, _, err = cli(["reproduce", "fig2", "--agents", "1000000000000", "--out", str(tmp_path / "o")])
     assert code == 2 and "needs about 21.8 TiB of memory" in error_line(err)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["reproduce", "fig2", "--seed", str(2**63)],
+        ["reproduce", "fig2", "--seed", "-1"],
+        ["reproduce", "fig2", "--seed", "1" * 251],
+        ["demo", "--seed", str(2**63)],
+        pytest.param(["drive", "--smoke", "--seed-start", str(2**63 - 1), "--seeds", "2"], marks=pytest.mark.deep),
+        pytest.param(["consultant", "--smoke", "--seed-start", str(2**63 - 1), "--seeds", "2"], marks=pytest.mark.deep),
+    ],
+)
+def test_every_command_bounds_its_seeds_before_running(tmp_path, argv):
+    if argv[0] in ("drive", "consultant"):
+        pytest.importorskip("stable_baselines3")
+    extra = [] if argv[0] == "demo" else ["--out", str(tmp_path / "o")]
+    code, _, err = cli([*argv, *extra])
+    assert code == 2 and "[0, 2**63)" in error_line(err)
+    assert not (tmp_path / "o").exists()
