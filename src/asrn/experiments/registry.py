@@ -128,6 +128,7 @@ def get_experiment(name: str) -> Experiment:
 EXPERIMENT_MODULES: dict[str, tuple[str, str | None]] = {
     "bandit": ("asrn.experiments.bandit.sweep", None),
     "probe": ("asrn.experiments.probe", None),
+    "karmed": ("asrn.experiments.studies.sweep", None),
     "consultant": ("asrn.experiments.consultant", "deep"),
     "drive": ("asrn.experiments.drive", "deep"),
 }
