@@ -261,3 +261,28 @@ def test_a_sweep_directory_from_before_the_written_list_resumes(tmp_path, monkey
     assert code == 0 and "6 already finished, 0 run" in stdout, err
     assert (out / "results.csv").read_bytes() == table
     assert "results.csv" in json.loads((out / WRITTEN_LIST).read_text())["files"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "name"),
+    [
+        (["reproduce", "fig2", "--smoke"], "report.md"),
+        (["reproduce", "fig2", "--smoke", "--force"], "fig2/fig2.csv"),
+        (["study", "all", "--smoke", "--force"], "report.html"),
+        pytest.param(["consultant", "--smoke", "--force"], "summary.json", marks=pytest.mark.deep),
+        (["report", "SWEEP", "--force"], "summary.csv"),
+    ],
+)
+def test_every_writing_command_refuses_a_users_file_before_running(tmp_path, monkeypatch, argv, name):
+    if argv[0] == "consultant":
+        pytest.importorskip("stable_baselines3")
+    run_in_process(monkeypatch)
+    out = tmp_path / "out"
+    (out / name).parent.mkdir(parents=True)
+    (out / name).write_text("the user's own")
+    if argv[1] == "SWEEP":
+        argv = [argv[0], str(probe_sweep(tmp_path)), *argv[2:]]
+    code, _, err = cli([*argv, "--out", str(out)])
+    assert code == 2 and f"{name}' exists and was not written by asrn" in error_line(err), err
+    assert (out / name).read_text() == "the user's own"
+    assert not [p for p in out.rglob("*") if p.is_file() and p.relative_to(out).as_posix() != name]  # wrote nothing

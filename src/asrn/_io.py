@@ -378,7 +378,7 @@ class OutputDir:
                 f"{shown!r} exists and was not written by asrn; refusing to overwrite it (even with --force)"
             )
         if not self.owned(rel):
-            raise UsageError(f"{shown!r} was changed since asrn wrote it; refusing to overwrite it, even with --force")
+            raise UsageError(f"{shown!r} was changed since asrn wrote it; refusing to overwrite it (even with --force)")
         if not self.force:
             raise UsageError(f"{shown!r} exists from an earlier run; pass --force to replace it")
 
