@@ -3,9 +3,9 @@
 
 Random TOML specs go through ``asrn sweep SPEC --out DIR --dry-run`` (validation only) and
 :func:`asrn.sweep.parse_spec`; random argument lists go through :func:`asrn.cli.main` in this
-process, with every command that would start a real experiment (``reproduce``, ``drive``,
-``consultant``, ``demo``) replaced by a stub after parsing, and ``sweep`` always in dry-run mode,
-so that every case takes milliseconds. A few real subprocess runs check the installed entry point.
+process: ``reproduce`` and ``study`` check their input for real and stop where the run would start,
+``drive``, ``consultant`` and ``demo`` are replaced by a stub after parsing, and ``sweep`` always
+runs in dry-run mode, so that every case takes milliseconds. A few real subprocess runs check the installed entry point.
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ def test_random_bytes_as_a_spec_end_in_exit_2(data):
 # Random command lines
 # --------------------------------------------------------------------------------------------
 
-COMMANDS = ["sweep", "report", "reproduce", "drive", "consultant", "demo", "bogus", "--version", "--help", ""]
+COMMANDS = ["sweep", "report", "reproduce", "study", "drive", "consultant", "demo", "bogus", "--version", "--help", ""]
 OPTIONS = [
     "--out",
     "--force",
@@ -145,27 +145,59 @@ OPTIONS = [
     "-h",
     "--",
 ]
-WORDS = ["", " ", "0", "-1", "1e3", "10" * 40, "ray", "local", "auto", "127.0.0.1:1", "fig2", "all", "x\x1b[2J", "é"]
-HEAVY = ("reproduce", "drive", "consultant", "demo")
+WORDS = [
+    "",
+    " ",
+    "0",
+    "-1",
+    "1e3",
+    "10" * 40,
+    "ray",
+    "local",
+    "auto",
+    "127.0.0.1:1",
+    "fig2",
+    "fig5",
+    "all",
+    "consultant",
+]
+WORDS += ["many-boring", "changing", "x\x1b[2J", "é", "paper", "reference", "TMP/plain.txt"]
+STUBBED = ("drive", "consultant", "demo")
+"""Commands replaced by a stub after parsing (each would train networks or simulate for seconds)."""
+RUNNERS = [
+    ("asrn.experiments.reproduce", "run_figures"),
+    ("asrn.experiments.studies.run", "run_study"),
+    ("asrn.experiments.consultant", "reproduce_consultant"),
+]
+"""What ``reproduce`` and ``study`` call once their input is checked: stubbed, so that their own
+validation runs for real and the run itself never starts."""
 
 
-class WouldRun(Exception):
-    pass
+def _would_run(*args, **kwargs):
+    from asrn._io import UsageError
+
+    raise UsageError("(fuzz) the run would start here")
 
 
 def _stub_heavy(monkeypatch) -> None:
-    """Parse for real; replace the handlers of commands that run experiments by a stub."""
+    import importlib
+
     real = asrn.cli.build_parser
 
     def build():
         parser = real()
         sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
-        for name in HEAVY:
+        for name in STUBBED:
             if name in sub.choices:
                 sub.choices[name].set_defaults(func=lambda args: 0)
         return parser
 
     monkeypatch.setattr(asrn.cli, "build_parser", build)
+    for module, name in RUNNERS:
+        try:
+            monkeypatch.setattr(importlib.import_module(module), name, _would_run)
+        except (ImportError, AttributeError):
+            pass
 
 
 def _argv(tmp: str, command: str, words: list[str]) -> list[str]:
@@ -189,6 +221,7 @@ def test_random_command_lines_end_in_exit_0_1_or_2_without_a_traceback(monkeypat
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "s.toml"
         spec.write_text('experiment = "probe"\nseeds = [0]\n')
+        (Path(tmp) / "plain.txt").write_text("a user's file")
         argv = _argv(tmp, command, [str(spec) if w == "SPEC" else w for w in words])
         cwd = os.getcwd()
         os.chdir(tmp)  # a default --out lands in the temporary folder
@@ -197,6 +230,7 @@ def test_random_command_lines_end_in_exit_0_1_or_2_without_a_traceback(monkeypat
         finally:
             os.chdir(cwd)
         assert code in (0, 1, 2)
+        assert (Path(tmp) / "plain.txt").read_text() == "a user's file"
 
 
 # --------------------------------------------------------------------------------------------
