@@ -124,3 +124,24 @@ def test_ray_join_that_hangs_times_out(monkeypatch):
     monkeypatch.setattr(runner, "RAY_CONNECT_TIMEOUT", 0.5)
     with pytest.raises(runner.SweepDirError, match="did not answer within 0.5 s"):
         runner._ray_init(HangingRay(), "auto", 1)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_the_sweep_at_once_and_ends_its_workers(tmp_path):
+    # Without terminating them, the pool would wait for the running units (a minute each).
+    driver = _start_driver(tmp_path, "--workers", "2")
+    sid = driver.pid
+    try:
+        assert _wait_for(lambda: len(_session(sid)) >= 3, timeout=120)
+        time.sleep(1.0)
+        start = time.monotonic()
+        os.killpg(driver.pid, signal.SIGINT)  # as Ctrl-C does: the whole foreground group
+        code = driver.wait(timeout=30)
+        err = driver.stderr.read().decode()
+        assert time.monotonic() - start < 15
+        assert code == 130, err[-2000:]
+        assert "interrupted" in err and "Traceback" not in err, err[-3000:]
+        assert _wait_for(lambda: not _session(sid), timeout=10), _session(sid)
+    finally:
+        for pid in _session(sid):
+            os.kill(pid, signal.SIGKILL)
