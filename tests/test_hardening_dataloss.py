@@ -286,3 +286,23 @@ def test_every_writing_command_refuses_a_users_file_before_running(tmp_path, mon
     assert code == 2 and f"{name}' exists and was not written by asrn" in error_line(err), err
     assert (out / name).read_text() == "the user's own"
     assert not [p for p in out.rglob("*") if p.is_file() and p.relative_to(out).as_posix() != name]  # wrote nothing
+
+
+def test_disk_full_during_reproduce_is_one_line_leaves_no_half_file_and_reruns(tmp_path, monkeypatch):
+    real = aio.atomic_write
+
+    def full(path, mode="w"):
+        if str(path).endswith(".png"):
+            _enospc()
+        return real(path, mode)
+
+    out = tmp_path / "out"
+    monkeypatch.setattr(aio, "atomic_write", full)
+    code, _, err = cli(["reproduce", "fig2", "--smoke", "--no-progress", "--out", str(out)])
+    assert code == 1 and "no space left on the device" in error_line(err)
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert not [p for p in files if ".tmp" in p.name]  # nothing half-written
+    monkeypatch.setattr(aio, "atomic_write", real)
+    code, _, err = cli(["reproduce", "fig2", "--smoke", "--no-progress", "--force", "--out", str(out)])
+    assert code == 0, err  # what the failed run wrote is asrn's to replace
+    assert (out / "fig2" / "fig2.png").stat().st_size > 0
