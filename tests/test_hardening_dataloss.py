@@ -306,3 +306,17 @@ def test_disk_full_during_reproduce_is_one_line_leaves_no_half_file_and_reruns(t
     code, _, err = cli(["reproduce", "fig2", "--smoke", "--no-progress", "--force", "--out", str(out)])
     assert code == 0, err  # what the failed run wrote is asrn's to replace
     assert (out / "fig2" / "fig2.png").stat().st_size > 0
+
+
+def test_two_runs_writing_into_one_folder_at_once_keep_each_others_entries(tmp_path):
+    # e.g. two `asrn drive` variants started side by side with the same --out
+    first, second = OutputDir(tmp_path / "out"), OutputDir(tmp_path / "out")
+    first.write_text("runs/a.json", "a")
+    second.write_text("runs/b.json", "b")  # second's view predates a.json
+    first.write_text("runs/a2.json", "a2")
+    listed = json.loads((tmp_path / "out" / WRITTEN_LIST).read_text())["files"]
+    assert sorted(listed) == ["runs/a.json", "runs/a2.json", "runs/b.json"]
+    again = OutputDir(tmp_path / "out", force=True)
+    again.write_text("runs/b.json", "b again")  # an earlier run's file, replaceable with force
+    second.remove("runs/b.json")
+    assert "runs/b.json" not in json.loads((tmp_path / "out" / WRITTEN_LIST).read_text())["files"]

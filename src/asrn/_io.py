@@ -242,6 +242,23 @@ def _lstat(path: Path) -> os.stat_result | None:
         return None
 
 
+@contextlib.contextmanager
+def _folder_lock(path: Path) -> Iterator[None]:
+    """An exclusive lock on the folder itself (``flock`` on its descriptor; none where unsupported)."""
+    try:
+        import fcntl
+
+        fd = os.open(path, os.O_RDONLY)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
 class OutputDir:
     """The folder a command writes into (``--out``), and the list of what asrn wrote there.
 
@@ -270,6 +287,7 @@ class OutputDir:
         self.force = bool(force)
         self.option = option
         self._mine: set[str] = set()
+        self._changed: dict[str, dict[str, Any] | None] = {}
         self._make_root()
         self._written = self._read_list()
 
@@ -358,6 +376,7 @@ class OutputDir:
         Refuses, naming the file, a path held by something asrn did not write; one an earlier run
         wrote unless ``force``. Creates the folders above each path.
         """
+        self._written = self._merged()  # what other asrn processes wrote here meanwhile counts too
         out = []
         for name in names:
             rel = self._relative(name)
@@ -389,13 +408,36 @@ class OutputDir:
         for name in names:
             rel = self._relative(name)
             path = self.path / rel
-            self._written[rel] = {"sha256": _sha256_file(path), "size": path.stat().st_size}
+            self._set(rel, {"sha256": _sha256_file(path), "size": path.stat().st_size})
             self._mine.add(rel)
         self._save_list()
 
+    def _set(self, rel: str, entry: dict[str, Any] | None) -> None:
+        if entry is None:
+            self._written.pop(rel, None)
+        else:
+            self._written[rel] = entry
+        self._changed[rel] = entry
+
     def _save_list(self) -> None:
-        data = {"format": WRITTEN_FORMAT, "version": WRITTEN_VERSION, "files": dict(sorted(self._written.items()))}
-        write_json_atomic(self.path / WRITTEN_LIST, data)
+        """Write the list atomically, merged with what other asrn processes listed meanwhile (two
+        runs writing into one folder at once, say): under a lock on the folder, reread it and
+        apply only this object's changes."""
+        with _folder_lock(self.path):
+            merged = self._merged()
+            data = {"format": WRITTEN_FORMAT, "version": WRITTEN_VERSION, "files": dict(sorted(merged.items()))}
+            write_json_atomic(self.path / WRITTEN_LIST, data)
+        self._written = merged
+
+    def _merged(self) -> dict[str, dict[str, Any]]:
+        """The list on disk with this object's changes over it."""
+        merged = self._read_list()
+        for rel, entry in self._changed.items():
+            if entry is None:
+                merged.pop(rel, None)
+            else:
+                merged[rel] = entry
+        return merged
 
     def write_bytes(self, name: str | os.PathLike[str], data: bytes) -> Path:
         """Write ``data`` at ``name`` atomically and list it.
@@ -409,12 +451,12 @@ class OutputDir:
         entry = {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
         old = self._written.get(rel)
         if old is not None and (path.is_file() and not path.is_symlink()):
-            self._written[rel] = {**entry, "previous": {"sha256": old["sha256"], "size": old.get("size")}}
+            self._set(rel, {**entry, "previous": {"sha256": old["sha256"], "size": old.get("size")}})
         else:
-            self._written[rel] = entry
+            self._set(rel, entry)
         self._save_list()
         write_bytes_atomic(path, data)
-        self._written[rel] = entry
+        self._set(rel, entry)
         self._mine.add(rel)
         self._save_list()
         return path
@@ -447,13 +489,15 @@ class OutputDir:
         path = self.path / rel
         st = _lstat(path)
         if st is None:
-            self._written.pop(rel, None)
+            if rel in self._written:
+                self._set(rel, None)
+                self._save_list()
             return
         if rel not in self._mine:
             if rel not in self._written or not self.owned(rel):
                 raise UsageError(f"{os.fspath(path)!r} was not written by asrn; refusing to delete it")
         path.unlink()
-        self._written.pop(rel, None)
+        self._set(rel, None)
         self._mine.discard(rel)
         self._save_list()
 
