@@ -66,7 +66,8 @@ def _long_games(axes, curves: dict, summary: dict) -> None:
         t = [p for p, _ in points]
         est = [f for _, f in points]
         refit = "none" if label == "no ASRN" else label.split()[0]
-        err = [[f["value"] - f["low"] for f in est], [f["high"] - f["value"] for f in est]]
+        # Wilson bounds are rounded: at 0 or 1 a bound can sit a hair inside the estimate.
+        err = [[max(0.0, f["value"] - f["low"]) for f in est], [max(0.0, f["high"] - f["value"]) for f in est]]
         style = "--" if "T/10" in label else "-"
         ax.errorbar(
             t,
