@@ -51,6 +51,7 @@ def test_params_refuse_what_an_algorithm_does_not_offer():
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", list(ALGORITHMS))
 def test_every_variant_runs_at_smoke_size(algo):
     from asrn.experiments.consultant.run import curve_columns, run_unit
@@ -104,6 +105,7 @@ def _cli(*args):
     return main(["consultant", "--smoke", "--no-progress", *args])
 
 
+@pytest.mark.slow
 def test_command_end_to_end_resumes_after_an_interruption(tmp_path, capsys):
     out = tmp_path / "c"
     argv = ["--seeds", "2", "--variant", "none", "uniform-matched", "asrn", "--out", str(out)]
@@ -119,16 +121,16 @@ def test_command_end_to_end_resumes_after_an_interruption(tmp_path, capsys):
         first_curves = {k: data[k] for k in data.files}
     assert first_curves["asrn/boring"].shape == (2, ConsultantConfig(smoke=True).curve_points)
 
-    # An interruption: the run of one seed and everything after it never finished.
+    # An interruption: the last asrn run never finished, nor anything written after it. Its rerun
+    # gives the same numbers, so the matched sigma and the uniform-matched runs stand.
     units = sorted((out / "sweep" / "units").glob("*.json"))
-    assert len(units) == 4
+    assert len(units) == 4 and json.loads(units[-1].read_text())["params"]["variant"] == "asrn"
     units[-1].unlink()
-    for name in ("summary.json", "seeds.csv"):
+    for name in ("summary.json", "seeds.csv", "matched_sigma.json"):
         (out / name).unlink()
     (out / "sweep" / "results.csv").unlink()
-    for f in (out / "sweep-matched" / "units").glob("*.json"):
-        f.unlink()
     assert _cli(*argv) == 0
+    assert json.loads((out / "matched_sigma.json").read_text()) == matched
     assert json.loads((out / "summary.json").read_text()) == summary
     with np.load(out / "curves.npz") as data:
         for k, v in first_curves.items():
