@@ -15,7 +15,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import literally, njit, prange
 
 from asrn.learners.fast._kernel_fit import fit_into
 from asrn.learners.fast._rng import normal, seed_agent, uniform
@@ -109,14 +109,17 @@ def _argmax(x, k):
 
 
 @njit
-def _pulls(kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_bins):
+def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_bins):
     """Pulls ``t0 .. t1 - 1`` of one segment kind: the one pull-and-update of every phase.
 
     ``st`` is the agent's state ``(eps, s0, s1, s2, s3, best, best_mu, count)``; returns it
     updated. Within a segment every test of ``kind`` goes the same way (a predicted branch).
-    Arrays are taken out of the tuples once, before the loop, and the loop calls no function
-    that takes an array: numba would count references to it on every pull.
+    ``full`` (a compile-time constant: two versions are compiled) adds what the common runs do
+    not need: the best-arm counts, pull windows, traces and drift. Arrays are taken out of the
+    tuples once, before the loop, and the loop calls no function that takes an array: numba
+    would count references to it on every pull.
     """
+    literally(full)
     eps, s0, s1, s2, s3, best, best_mu, count = st
     q, mu, sd, vbuf, rbuf = buf
     k, cap = q.shape[0], vbuf.shape[0]
@@ -187,21 +190,21 @@ def _pulls(kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_bins):
                 loss_right[blk, tb] += loss
             else:
                 loss_left[blk, tb] += loss
-            if track_best:
+            if full and track_best:
                 n_best[blk, tb] += greedy == best
                 regret[blk, tb] += best_mu - mu_a
-            for w in range(windows.shape[0]):
+            for w in range(windows.shape[0] if full else 0):
                 if windows[w, 0] <= t < windows[w, 1]:
                     c = 0 if greedy == 1 else 2
                     win_stats[a, w, c] += loss
                     win_stats[a, w, c + 1] += 1.0
-            if mode == 2:
+            if full and mode == 2:
                 tr_reward[a, t] = r
                 tr_greedy[a, t] = greedy
                 tr_loss[a, t] = loss
                 for j in range(k):
                     tr_q[a, t, j] = q[j]
-        if drift > 0.0:
+        if full and drift > 0.0:
             # The reward came from the current means; then every mean takes its step, in arm order.
             for j in range(k):
                 z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
@@ -294,13 +297,17 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise):
     # Explicit integer types keep one signature for every call of _pulls.
     st = (lr.eps0, s0, s1, s2, s3, np.int64(best), mu[best], np.int64(0))
     n_pieces = arms.starts.shape[0]
+    full = rec.track_best or rec.windows.shape[0] > 0 or rec.mode == 2 or arms.drift > 0.0
     piece, t = 0, np.int64(0)
     while t < n_pulls:
         kind, phase_end, fit_after = _phase(t, n_pulls, sc)
         switch = arms.starts[piece + 1] if piece + 1 < n_pieces else n_pulls
         end = min(phase_end, switch, n_pulls)
         drift, nb = arms.drift, sc.n_bins
-        st = _pulls(kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+        if full:
+            st = _pulls(True, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+        else:
+            st = _pulls(False, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
         if fit_after and end == phase_end:
             _fit(vbuf, rbuf, st[7], sc, edges, noise)
             if sc.refit != WINDOW:
