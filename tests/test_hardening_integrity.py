@@ -11,6 +11,8 @@ import json
 import shutil
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from asrn.sweep import read_results
 from hardening_support import PROBE, cli, error_line, probe_sweep, run_in_process
@@ -203,3 +205,85 @@ def test_a_forged_manifest_and_table_cannot_crash_the_report(finished, edit_mani
     _forge(out, edit_manifest, edit_table)
     code, _, err = cli(["report", str(out)])
     assert code == 2 and message in error_line(err), err
+
+
+# --------------------------------------------------------------------------------------------
+# Fuzz: random unit records, tables and scheme states end in a refusal, never another exception
+# --------------------------------------------------------------------------------------------
+
+json_values = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=8)),
+    lambda inner: st.one_of(st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=6), inner, max_size=4)),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.dictionaries(
+        st.sampled_from(["uid", "seed", "cell", "status", "result", "error", "digest", "params"]), json_values
+    )
+)
+def test_random_unit_records_are_judged_without_an_exception(record):
+    from asrn.sweep import parse_spec
+    from asrn.sweep.runner import _unit_ok
+
+    spec = parse_spec({"experiment": "probe", "seeds": [0]})
+    (unit,) = spec.units()
+    assert _unit_ok(record, unit, "probe", spec.digest()) is False
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.text(max_size=300))
+def test_random_tables_are_read_or_refused(tmp_path, text):
+    import hashlib
+
+    from asrn.sweep import SweepDirError, read_results
+
+    root = tmp_path / "forged"
+    if not (root / "manifest.json").exists():
+        shutil.copytree(_clean_sweep(tmp_path), root)
+    manifest = json.loads((root / "manifest.json").read_text())
+    header = ",".join(manifest["columns"]) + "\n"
+    data = (header + text).encode("utf-8", "surrogatepass")
+    (root / "results.csv").write_bytes(data)
+    manifest["results"] = {"sha256": hashlib.sha256(data).hexdigest(), "rows": (header + text).count("\n") - 1}
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    try:
+        read_results(root)
+    except SweepDirError:
+        pass
+
+
+def _clean_sweep(tmp_path):
+    from hardening_support import probe_sweep
+
+    base = tmp_path / "clean"
+    if not (base / "sweep" / "manifest.json").exists():
+        base.mkdir(exist_ok=True)
+        from asrn.sweep import runner
+
+        real = runner._local
+        runner._local = lambda e, units, w: ((u, runner.execute_unit(e, u.params, u.seed, u.spawn_key)) for u in units)
+        try:
+            probe_sweep(base)
+        finally:
+            runner._local = real
+    return base / "sweep"
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(["seen", "since_fit", "buffer_v", "buffer_r", "fit", "rng", "config", "noised"]), json_values)
+def test_random_scheme_states_load_or_raise_a_value_error(key, value):
+    import numpy as np
+
+    from asrn.scheme import ASRN, ASRNConfig
+
+    scheme = ASRN(ASRNConfig(calibration=20, n_bins=4), rng=np.random.default_rng(0))
+    scheme(np.linspace(0.0, 1.0, 30), np.linspace(-1.0, 1.0, 30))
+    state = json.loads(json.dumps(scheme.state_dict()))
+    state[key] = value
+    try:
+        ASRN.from_state_dict(state)
+    except ValueError:
+        pass
