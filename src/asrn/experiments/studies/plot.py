@@ -34,7 +34,9 @@ def read_curves(folder: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
 def _curve_panel(ax: Any, curves: dict, setting: str, title: str, log_x: bool = False) -> None:
     for (s, label), c in curves.items():
         if s == setting:
-            ax.plot(c["pull"], c["fraction_best"], color=COLOURS.get(c["refit"]), label=label, lw=1.2)
+            # Long games: K = T / 10 dashed beside the fixed K (the setting is then T).
+            ls = "--" if s.isdigit() and label == f"frozen K={int(s) // 10}" else "-"
+            ax.plot(c["pull"], c["fraction_best"], color=COLOURS.get(c["refit"]), label=label, lw=1.2, ls=ls)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("pull")
     ax.set_ylim(-0.02, 1.02)
