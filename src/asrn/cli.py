@@ -60,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         message, status = os_error_message(err)
         print(f"asrn {args.command}: error: {message}", file=sys.stderr)
         return status
-    except MemoryError:
-        print(f"asrn {args.command}: error: out of memory", file=sys.stderr)
+    except MemoryError as err:  # numpy says how much it could not allocate
+        print(clean_terminal(f"asrn {args.command}: error: out of memory: {err}".rstrip(": ")), file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"asrn {args.command}: interrupted", file=sys.stderr)
