@@ -158,3 +158,11 @@ def test_every_command_bounds_its_seeds_before_running(tmp_path, argv):
     code, _, err = cli([*argv, *extra])
     assert code == 2 and "[0, 2**63)" in error_line(err)
     assert not (tmp_path / "o").exists()
+
+
+def test_a_pool_of_more_workers_than_memory_holds_is_refused_before_anything_is_written(tmp_path):
+    spec = _spec(tmp_path, "seeds = { count = 100000 }")
+    for extra in ([], ["--dry-run"]):
+        code, _, err = cli(["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "100000", *extra])
+        assert code == 2 and "a pool of 100000 worker processes (--workers 100000) needs about" in error_line(err)
+        assert not (tmp_path / "out").exists()

@@ -49,6 +49,7 @@ import numpy as np
 
 from asrn import __version__
 from asrn._io import OutputDir, UsageError, clean_terminal, csv_text, csv_untext, read_json
+from asrn._validate import check_memory
 from asrn.experiments.registry import get_experiment
 from asrn.sweep import _reaper
 from asrn.sweep.spec import RESERVED_COLUMNS, SweepSpec, Unit, canonical_json, describe_changes, parse_spec
@@ -56,6 +57,8 @@ from asrn.sweep.spec import RESERVED_COLUMNS, SweepSpec, Unit, canonical_json, d
 MANIFEST_FORMAT = "asrn-sweep"
 MANIFEST_VERSION = 1
 BACKENDS = ("local", "ray")
+WORKER_BYTES = 100 * 2**20
+"""Memory of one worker process before its unit allocates anything (Python, numpy, numba)."""
 
 
 class SweepDirError(UsageError, ValueError):
@@ -769,6 +772,7 @@ def run_sweep(
     units = spec.units()
     if backend == "ray":
         check_address(address)
+    check_pool(workers, len(units), address)
     owner = _prepare_dir(out, spec, len(units), resume)
     lock = _lock(owner)
     try:
@@ -787,6 +791,13 @@ def check_run_options(workers: Any, backend: str, address: str | None) -> None:
         raise ValueError("--address is for --backend ray")
     if address is not None and not address.strip():
         raise ValueError("--address: empty; give HOST:PORT or auto")
+
+
+def check_pool(workers: int | None, n_units: int, address: str | None) -> None:
+    """Refuse a pool of more worker processes than memory holds (each holds Python, numpy, numba)."""
+    if address is None:
+        n = min(default_workers() if workers is None else workers, n_units)
+        check_memory(n * WORKER_BYTES, f"a pool of {n} worker processes (--workers {workers})")
 
 
 def _lock(owner: OutputDir):
