@@ -202,3 +202,22 @@ def test_deep_commands_without_the_deep_extra_say_what_to_install(tmp_path):
     assert len(lines) == 3 and all("pip install 'asrn[deep]'" in ln for ln in lines), done.stderr
     assert "Traceback" not in done.stderr
     assert not any((tmp_path / d).exists() for d in "dcr")  # refused before writing anything
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "folder"])
+def test_a_spec_or_state_that_is_not_a_regular_file_is_refused_instead_of_read(tmp_path, kind):
+    import os
+
+    from hardening_support import cli, error_line
+
+    path = tmp_path / "spec.toml"
+    if kind == "fifo":
+        os.mkfifo(path)  # reading it would block for ever
+    elif kind == "device":
+        path = "/dev/zero"  # reading it would never end
+    else:
+        path.mkdir()
+    code, _, err = cli(["sweep", str(path), "--out", str(tmp_path / "out"), "--dry-run"])
+    assert code == 2 and ("is not a regular file" in error_line(err) or "cannot read spec" in error_line(err))
+    with pytest.raises(ValueError, match="not a regular file|cannot read"):
+        ASRN.load(path)

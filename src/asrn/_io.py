@@ -126,8 +126,13 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int | None = 120, c
 
 
 def read_json(path: str | os.PathLike[str], what: str = "file") -> Any:
-    """Read JSON, turning a missing, truncated or corrupt file into a clear :class:`ValueError`."""
+    """Read JSON, turning a missing, truncated or corrupt file into a clear :class:`ValueError`.
+
+    Only a regular file is read: a FIFO or a device in its place would block or never end.
+    """
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise ValueError(f"{what} {os.fspath(path)!r} is not a regular file")
         with open(path, encoding="utf-8") as fh:
             return json.load(fh)
     except (json.JSONDecodeError, UnicodeDecodeError) as err:

@@ -38,6 +38,7 @@ import hashlib
 import itertools
 import json
 import os
+import stat
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -154,6 +155,8 @@ def load_spec(path: str | os.PathLike[str], max_units: int = MAX_UNITS) -> Sweep
     """Read and validate a TOML spec file (UTF-8 text of at most 4 MiB)."""
     shown = repr(os.fspath(path))
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO would block, a device never end
+            raise ValueError(f"spec {shown} is not a regular file")
         with open(path, "rb") as fh:
             raw = fh.read(MAX_SPEC_BYTES + 1)
     except OSError as err:
