@@ -115,7 +115,7 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
     ``st`` is the agent's state ``(eps, s0, s1, s2, s3, best, best_mu, count)``; returns it
     updated. Within a segment every test of ``kind`` goes the same way (a predicted branch).
     ``full`` (a compile-time constant: two versions are compiled) adds what the common runs do
-    not need: the best-arm counts, pull windows, traces and drift. Arrays are taken out of the
+    not need: pull windows, traces and drift. Arrays are taken out of the
     tuples once, before the loop, and the loop calls no function that takes an array: numba
     would count references to it on every pull.
     """
@@ -190,7 +190,7 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
                 loss_right[blk, tb] += loss
             else:
                 loss_left[blk, tb] += loss
-            if full and track_best:
+            if track_best:
                 n_best[blk, tb] += greedy == best
                 regret[blk, tb] += best_mu - mu_a
             for w in range(windows.shape[0] if full else 0):
@@ -297,7 +297,7 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise):
     # Explicit integer types keep one signature for every call of _pulls.
     st = (lr.eps0, s0, s1, s2, s3, np.int64(best), mu[best], np.int64(0))
     n_pieces = arms.starts.shape[0]
-    full = rec.track_best or rec.windows.shape[0] > 0 or rec.mode == 2 or arms.drift > 0.0
+    full = rec.windows.shape[0] > 0 or rec.mode == 2 or arms.drift > 0.0
     piece, t = 0, np.int64(0)
     while t < n_pulls:
         kind, phase_end, fit_after = _phase(t, n_pulls, sc)
