@@ -9,7 +9,9 @@ seed and settings, in rotating order so that machine load affects them alike:
 - the asrn subclass with ASRN on, calibrated during the warm-up, so that every timed step bins
   update magnitudes and noises rewards.
 
-The reported overhead is the median over rounds of (time / parent's time - 1), with quartiles.
+The reported overhead is the median over rounds of (time / parent's time - 1), with quartiles, for
+wall time (the target) and for CPU time (less disturbed by other jobs on a shared machine), and the
+ratio of the fastest rounds (the least disturbed estimate when other jobs load the machine).
 Target: ASRN on at most +5% over the parent. Environments: ``consultant`` (the deep bandits:
 ``asrn/DeepBandit-v0`` for DQN, PPO, A2C; ``asrn/ContinuousDeepBandit-v0`` for SAC, TD3) and
 ``classic`` (CartPole-v1 for the discrete learners, Pendulum-v1 for the continuous ones). On
@@ -87,15 +89,42 @@ def _models(algo: str, env: str) -> dict[str, Any]:
     }
 
 
-def _time_rounds(models: dict[str, Any], steps: int, rounds: int) -> dict[str, list[float]]:
+def _time_rounds(models: dict[str, Any], steps: int, rounds: int) -> tuple[dict[str, list[float]], ...]:
     wall: dict[str, list[float]] = {k: [] for k in models}
+    cpu: dict[str, list[float]] = {k: [] for k in models}
     names = list(models)
     for i in range(rounds):
         for name in names[i % 3 :] + names[: i % 3]:  # rotate the order: no position is favoured
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             models[name].learn(steps, reset_num_timesteps=False)
             wall[name].append(time.perf_counter() - start)
-    return wall
+            cpu[name].append(time.process_time() - start_cpu)
+    return wall, cpu
+
+
+def _asrn_share(model: Any, steps: int) -> float:
+    """Fraction of a learn() call spent in ASRN's own step (less disturbed by machine load than a ratio)."""
+    name = "_asrn_rollout_end" if hasattr(model, "_asrn_rollout_end") else "asrn_target"
+    inner = getattr(model, name)
+    spent = [0.0]
+
+    def timed(*args: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return inner(*args)
+        finally:
+            spent[0] += time.perf_counter() - start
+
+    setattr(model, name, timed)
+    if name == "_asrn_rollout_end":
+        model.rollout_buffer.asrn_hook = timed
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    total = time.perf_counter() - start
+    delattr(model, name)
+    if name == "_asrn_rollout_end":
+        model.rollout_buffer.asrn_hook = model._asrn_rollout_end
+    return spent[0] / total
 
 
 def bench(algo: str, env: str, steps: int | None, rounds: int) -> list[str]:
@@ -108,16 +137,24 @@ def bench(algo: str, env: str, steps: int | None, rounds: int) -> list[str]:
     names = list(models)
     scheme = models[names[2]].asrn_scheme
     assert scheme.calibrated, f"{algo}: ASRN must be calibrated before timing (seen {scheme.seen})"
-    wall = _time_rounds(models, steps, rounds)
+    wall, cpu = _time_rounds(models, steps, rounds)
     med = statistics.median
     lines = [f"{algo} on {env} ({_make_env(algo, env).spec.id if env == 'classic' else 'deep bandit'}), "
              f"{steps} steps x {rounds} rounds"]  # fmt: skip
     for name in names:
         lines.append(f"  {name:22s} wall median {med(wall[name]):.3f} s ({steps / med(wall[name]):.0f} steps/s)")
     for name in names[1:]:
-        ratios = [a / d - 1.0 for a, d in zip(wall[name], wall[names[0]], strict=True)]
-        q1, q2, q3 = statistics.quantiles(ratios, n=4)
-        lines.append(f"  {name} vs {names[0]}: median {100 * q2:+.1f}% (quartiles {100 * q1:+.1f}, {100 * q3:+.1f})")
+        for label, times in (("wall", wall), ("CPU", cpu)):
+            ratios = [a / d - 1.0 for a, d in zip(times[name], times[names[0]], strict=True)]
+            q1, q2, q3 = statistics.quantiles(ratios, n=4)
+            quartiles = f"quartiles {100 * q1:+.1f}, {100 * q3:+.1f}"
+            fastest = 100 * (min(times[name]) / min(times[names[0]]) - 1.0)
+            lines.append(
+                f"  {name} vs {names[0]}, {label:4s} time: median {100 * q2:+.1f}% ({quartiles}); "
+                f"fastest rounds {fastest:+.1f}%"
+            )
+    share = _asrn_share(models[names[2]], steps)
+    lines.append(f"  time inside ASRN's own code (ASRN on, one more learn() of {steps} steps): {100 * share:.1f}%")
     noise_rms = scheme.noise_rms
     lines.append(f"  ASRN: rewards seen {scheme.seen}, noised {scheme.noised}, N_b max {scheme.N.max():.3f}, "
                  f"noise RMS {noise_rms:.3f}")  # fmt: skip

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import zipfile
 
+import numpy as np
 import pytest
 
 th = pytest.importorskip("torch")
@@ -140,3 +141,14 @@ def test_logger_tensorboard_and_callbacks(tmp_path, algo):
     assert {"asrn/edge_1", "asrn/S_1", "asrn/N_1"} <= set(rows[-1])
     assert rows[-1]["asrn/calibrated"] == "1"
     assert float(rows[-1]["asrn/N_0"]) == pytest.approx(float(model.asrn_scheme.N[0]))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_uniform_matched_control_goes_through_the_same_plumbing(algo):
+    # ASRNConfig(uniform_sigma=...): the same timing and plumbing, one sigma in every bin.
+    asrn = ASRNConfig(calibration=CALIBRATION[algo], n_bins=2, uniform_sigma=0.7)
+    model = _model(algo, asrn=asrn, record_td=True).learn(96)
+    scheme = model.asrn_scheme
+    assert scheme.noised > 0 and scheme.noise_rms == pytest.approx(0.7)
+    td = model.last_td
+    assert not np.array_equal(td.rewards, td.rewards_used)

@@ -230,6 +230,28 @@ class ASRNCore:
             self._asrn_state = None
 
 
+OFF_POLICY_DOC = """Stable-Baselines3 {parent} whose rewards are noised by Adaptive Symmetric Reward Noising.
+
+    Takes every argument of :class:`stable_baselines3.{parent}`, plus:
+
+    Args:
+        asrn: the scheme's settings (:class:`asrn.scheme.ASRNConfig`; ``calibration`` counts learned
+            transitions: ``batch_size`` per gradient step with the default timing); ``None``: off.
+        noise_timing: ``"replay"`` (default: fresh noise at every replay) or ``"store"`` (once per
+            transition, when stored).
+        record_td: keep the last gradient step's batch for :attr:`last_td` (for experiments that plot
+            the TD losses of boring and interesting transitions).
+
+    Attributes:
+        asrn_scheme: the :class:`asrn.scheme.ASRN` instance (``None`` when off).
+        last_td: with ``record_td=True``, a :class:`~asrn.learners._sb3.TDBatch` of the last gradient
+            step, one row per replayed sample: the action, ``v = |y - Q_1(s,a)|`` with the raw
+            reward, ``|y' - Q_1(s,a)|`` with the reward learned from, both rewards (for DQN ``Q_1``
+            is the Q-network and ``y`` its target).
+    """
+"""The docstring of the off-policy classes (DQN, SAC, TD3)."""
+
+
 class OffPolicyASRN(ASRNCore):
     """Mixin before an SB3 off-policy class (DQN, SAC, TD3): noise added to the TD target.
 
