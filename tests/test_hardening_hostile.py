@@ -268,3 +268,16 @@ def test_a_linked_checkpoint_file_is_refused(tmp_path):
         _checkpoint_file(tmp_path, "model-000000001.zip", "model")
     (tmp_path / "model-000000002.zip").write_bytes(b"PK")
     assert _checkpoint_file(tmp_path, "model-000000002.zip", "model").name == "model-000000002.zip"
+
+
+def test_a_folder_name_with_escapes_is_echoed_clean(tmp_path, monkeypatch):
+    from hardening_support import cli, run_in_process
+
+    run_in_process(monkeypatch)
+    spec = tmp_path / "s.toml"
+    spec.write_text('experiment = "probe"\nseeds = [0]\n')
+    out = tmp_path / "out\x1b]0;pwned\x07\x1b[31m"
+    for argv in (["sweep", str(spec), "--out", str(out), "--no-progress"], ["report", str(out)]):
+        code, stdout, err = cli(argv)
+        assert code == 0, err
+        assert "\x1b" not in stdout + err and "\x07" not in stdout + err

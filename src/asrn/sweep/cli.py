@@ -105,5 +105,5 @@ def _main(args: argparse.Namespace) -> int:
             raise UsageError(f"cannot write {args.out!r}: {err.strerror}") from None
         print(clean_terminal(f"asrn sweep: error: {err.strerror or err} ({err.filename or args.out})"), file=sys.stderr)
         return 1
-    print(summary_line(summary))
+    print(clean_terminal(summary_line(summary)))
     return 0 if summary.ok else 1
