@@ -320,3 +320,18 @@ def test_two_runs_writing_into_one_folder_at_once_keep_each_others_entries(tmp_p
     again.write_text("runs/b.json", "b again")  # an earlier run's file, replaceable with force
     second.remove("runs/b.json")
     assert "runs/b.json" not in json.loads((tmp_path / "out" / WRITTEN_LIST).read_text())["files"]
+
+
+def test_a_sweep_leaves_no_lock_file_and_two_drivers_cannot_share_a_folder(tmp_path, monkeypatch):
+    from asrn.sweep.runner import _lock
+
+    run_in_process(monkeypatch)
+    out = probe_sweep(tmp_path)
+    assert sorted(p.name for p in out.iterdir()) == [WRITTEN_LIST, "manifest.json", "results.csv", "units"]
+    held = _lock(OutputDir(out, force=True))
+    try:
+        code, _, err = cli(["sweep", str(tmp_path / "sweep.toml"), "--out", str(out), "--resume", "--no-progress"])
+        assert code == 2 and "another sweep is running in" in error_line(err)
+    finally:
+        held.close()
+    assert cli(["sweep", str(tmp_path / "sweep.toml"), "--out", str(out), "--resume", "--no-progress"])[0] == 0

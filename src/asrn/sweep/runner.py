@@ -476,6 +476,7 @@ def check_out_dir(out: str | os.PathLike[str] | None, spec: SweepSpec, resume: b
 
 
 _SWEEP_FILES = ("manifest.json", "results.csv", ".lock")
+"""What a sweep directory of an earlier version holds beside its units (``.lock``: its lock file)."""
 
 
 def _prepare_dir(out: Path, spec: SweepSpec, n_units: int, resume: bool) -> OutputDir:
@@ -800,25 +801,32 @@ def check_pool(workers: int | None, n_units: int, address: str | None) -> None:
         check_memory(n * WORKER_BYTES, f"a pool of {n} worker processes (--workers {workers})")
 
 
-def _lock(owner: OutputDir):
-    """Hold an exclusive lock on the sweep directory until the returned file is closed (or the
-    process dies)."""
-    path = owner.path / ".lock"
-    st = _lstat(path)
-    if st is None or not (stat.S_ISREG(st.st_mode) and st.st_size == 0):
-        owner.claim(".lock")  # an empty lock left by a killed driver is reused as it is
-    fh = open(path, "a")  # held open for the whole sweep, never written to
-    owner.record(".lock")
+class _Held:
+    """An open descriptor whose ``flock`` is the sweep's lock; :meth:`close` releases it."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+def _lock(owner: OutputDir) -> _Held:
+    """Hold an exclusive lock on the sweep until the returned handle is closed (or the process
+    dies): a ``flock`` on the ``units`` folder itself, so that no lock file is left behind."""
+    fd = os.open(owner.own_tree("units"), os.O_RDONLY)
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX: no protection against two drivers
-        return fh
+        return _Held(fd)
     try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as err:
-        fh.close()
+        os.close(fd)
         raise SweepDirError(f"another sweep is running in {os.fspath(owner.path)!r}") from err
-    return fh
+    return _Held(fd)
 
 
 def _run_locked(
