@@ -1,4 +1,4 @@
-"""The compiled kernel of the scheme's frozen apply phase against the numpy bin rule it replaces."""
+"""The compiled hot-path kernels against the numpy definitions they replace."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from asrn._frozen_kernel import frozen_scale
+from asrn.learners._kernels import abs_td, add_noise
 from asrn.scheme import ASRNFit, noise_std
 
 finite = st.floats(min_value=0.0, max_value=100.0, allow_nan=False, width=64)
@@ -35,3 +36,13 @@ def test_frozen_scale_is_the_bin_rule(edges, v, seed):
 def test_frozen_scale_refuses_what_is_not_a_magnitude(bad):
     v = np.array([0.3, bad, 0.1])
     assert frozen_scale(v, np.array([0.0, 0.2]), np.array([1.0, 0.0]), np.empty(3)) == -1.0
+
+
+def test_abs_td_and_add_noise_match_numpy():
+    rng = np.random.default_rng(0)
+    y, q = (rng.standard_normal((32, 1)).astype(np.float32) for _ in range(2))
+    np.testing.assert_array_equal(abs_td(y, q), np.abs(y - q).ravel().astype(np.float64))
+    noise = rng.standard_normal(32)
+    expected = (y.astype(np.float64) + noise[:, None]).astype(np.float32)
+    add_noise(y, noise)
+    np.testing.assert_array_equal(y, expected)

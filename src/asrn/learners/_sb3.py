@@ -311,12 +311,12 @@ class OffPolicyASRN(ASRNCore):
         noise = None
         if self.asrn_scheme is not None and self.noise_timing == "replay":
             if self._asrn_on_cpu:
-                # The hot path, at every gradient step: numpy views of the target's own memory and as
-                # few calls as possible (between the forward and backward passes caches are cold, and
-                # each numpy call costs microseconds).
+                # The hot path, at every gradient step: numpy views of the target's own memory and
+                # compiled helpers (see asrn.learners._kernels: cold caches make numpy calls dear).
+                from asrn.learners._kernels import abs_td, add_noise
+
                 y = target_q.numpy()
-                v = np.abs(y - current_q1.detach().numpy()).ravel()
-                noise = self.asrn_noise(v, lambda: data.rewards.numpy().ravel())
+                noise = self.asrn_noise(abs_td(y, current_q1.detach().numpy()), lambda: data.rewards.numpy().ravel())
             else:
                 v = (target_q - current_q1.detach()).abs_().view(-1).cpu().numpy()
                 noise = self.asrn_noise(v, lambda: data.rewards.view(-1).cpu().numpy())
@@ -328,7 +328,7 @@ class OffPolicyASRN(ASRNCore):
             return target_q
         if self._asrn_on_cpu:
             # y' = y + (r' - r) in place: the target is a fresh tensor of this step, used only by the loss.
-            y += noise.reshape(y.shape)
+            add_noise(y, noise)
             return target_q
         return target_q + th.from_numpy(noise.astype(np.float32).reshape(-1, 1)).to(target_q.device)
 
