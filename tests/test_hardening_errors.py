@@ -135,7 +135,7 @@ def test_bad_spec_files_are_named_in_one_line(tmp_path, content, match):
         (["sweep"], "give a spec and --out DIR"),
         (["sweep", "{spec}", "--out", "{tmp}/o", "--workers", "0"], "workers must be an integer >= 1"),
         (["sweep", "{spec}", "--out", "{tmp}/o", "--address", "auto"], "--address is for --backend ray"),
-        (["sweep", "{tmp}", "--out", "{tmp}/o"], "cannot read spec"),
+        (["sweep", "{tmp}", "--out", "{tmp}/o"], "is not a regular file"),
         (["sweep", "{tmp}/missing.toml", "--out", "{tmp}/o"], "cannot read spec"),
         (["sweep", "{spec}", "--out", "{tmp}/o", "--workers", "many"], "invalid int value"),
         (["report", "{tmp}/nowhere"], "is not a sweep directory"),
