@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 th = pytest.importorskip("torch")
@@ -24,3 +25,22 @@ def one_torch_thread():
     th.set_num_threads(1)
     yield
     th.set_num_threads(before)
+
+
+def replay_fixed_batch(model, obs, actions, rewards, next_obs, dones) -> None:
+    """Make ``model`` learn from this one batch at every gradient step, with a silent logger."""
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+    column = (-1, 1)
+    actions = np.asarray(actions)
+    action_dtype = th.float32 if actions.dtype.kind == "f" else th.long
+    batch = ReplayBufferSamples(
+        observations=th.tensor(obs, dtype=th.float32),
+        actions=th.tensor(actions, dtype=action_dtype).reshape(len(actions), -1),
+        next_observations=th.tensor(next_obs, dtype=th.float32),
+        dones=th.tensor(dones, dtype=th.float32).reshape(column),
+        rewards=th.tensor(rewards, dtype=th.float32).reshape(column),
+    )
+    model.replay_buffer.sample = lambda batch_size, env=None: batch
+    model.set_logger(configure(folder=None, format_strings=[]))

@@ -16,13 +16,12 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import DQN  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.logger import configure  # noqa: E402
-from stable_baselines3.common.type_aliases import ReplayBufferSamples  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 from asrn.envs.deep_bandit import DeepBanditEnv  # noqa: E402
 from asrn.learners.dqn import ASRNDQN  # noqa: E402
 from asrn.scheme import ASRNConfig  # noqa: E402
-from sb3_support import one_torch_thread, same, weights  # noqa: E402, F401
+from sb3_support import one_torch_thread, replay_fixed_batch, same, weights  # noqa: E402, F401
 
 pytestmark = pytest.mark.deep
 
@@ -83,15 +82,7 @@ def _linear_model(asrn: ASRNConfig | None, noise_timing: str = "replay") -> ASRN
             layer = net.q_net[0]
             layer.weight.copy_(th.tensor(w))
             layer.bias.copy_(th.tensor(b))
-    batch = ReplayBufferSamples(
-        observations=th.tensor(OBS),
-        actions=th.tensor(ACTIONS).reshape(-1, 1),
-        next_observations=th.tensor(NEXT_OBS),
-        dones=th.tensor(DONES).reshape(-1, 1),
-        rewards=th.tensor(REWARDS).reshape(-1, 1),
-    )
-    model.replay_buffer.sample = lambda batch_size, env=None: batch  # the fixed batch above, every time
-    model.set_logger(configure(folder=None, format_strings=[]))
+    replay_fixed_batch(model, OBS, ACTIONS, REWARDS, NEXT_OBS, DONES)
     return model
 
 

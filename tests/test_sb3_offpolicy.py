@@ -12,14 +12,12 @@ th = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
 from stable_baselines3 import SAC, TD3  # noqa: E402
-from stable_baselines3.common.logger import configure  # noqa: E402
-from stable_baselines3.common.type_aliases import ReplayBufferSamples  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 from asrn.envs.deep_bandit import ContinuousDeepBanditEnv  # noqa: E402
 from asrn.learners import ASRNSAC, ASRNTD3  # noqa: E402
 from asrn.scheme import ASRNConfig, fit  # noqa: E402
-from sb3_support import one_torch_thread, same, weights  # noqa: E402, F401
+from sb3_support import one_torch_thread, replay_fixed_batch, same, weights  # noqa: E402, F401
 
 pytestmark = pytest.mark.deep
 
@@ -75,16 +73,7 @@ def _linear_model(cls, asrn: ASRNConfig):
             for q_net, (w, b) in zip(critic.q_networks, values, strict=True):
                 q_net[0].weight.copy_(th.tensor([w]))
                 q_net[0].bias.copy_(th.tensor([b]))
-    obs, actions, next_obs = (th.tensor(x, dtype=th.float32) for x in (OBS, ACTIONS, NEXT_OBS))
-    batch = ReplayBufferSamples(
-        observations=obs,
-        actions=actions,
-        next_observations=next_obs,
-        dones=th.tensor(DONES, dtype=th.float32).reshape(-1, 1),
-        rewards=th.tensor(REWARDS, dtype=th.float32).reshape(-1, 1),
-    )
-    model.replay_buffer.sample = lambda batch_size, env=None: batch  # the fixed batch above, every time
-    model.set_logger(configure(folder=None, format_strings=[]))
+    replay_fixed_batch(model, OBS, ACTIONS, REWARDS, NEXT_OBS, DONES)
     return model
 
 
