@@ -87,7 +87,7 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
         "sac": Algorithm(
             "ASRNSAC",
             "continuous",
-            steps=4000,
+            steps=3000,
             hyper=_frozen(learning_rate=1e-3, buffer_size=10000, learning_starts=500, batch_size=64),
             smoke=_frozen(learning_starts=50, buffer_size=300),
         ),
