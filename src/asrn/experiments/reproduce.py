@@ -20,7 +20,7 @@ import argparse
 import os
 from pathlib import Path
 
-from asrn._io import OutputDir, UsageError
+from asrn._io import OutputDir, UsageError, clean_terminal
 from asrn._validate import check_seed
 from asrn.experiments.bandit.figures import NAMES, planned_files, run_figures, write_reproduce_report
 
@@ -111,13 +111,27 @@ def _preset(args: argparse.Namespace):
 def _published(text: str | None) -> Path | None:
     if text is None:
         return None
+    if not text.strip():
+        raise UsageError("--published: empty path; name the folder holding the published Fig5.png")
     png = Path(text).resolve() / "Fig5.png"
     if not png.is_file():
         raise UsageError(f"--published {text!r} holds no Fig5.png")
+    if png.stat().st_size > 64 * 2**20:
+        raise UsageError(f"--published {text!r}: Fig5.png is larger than 64 MiB, not the paper's figure")
+    # Read it now, before the run, not after it: a file that is not such an image fails here.
+    from asrn.experiments.bandit.published import PUBLISHED_FIG5_GRID, read_heatmap
+
+    rows, _, cols, _, agents = PUBLISHED_FIG5_GRID
+    try:
+        read_heatmap(png, rows, cols, vmax=agents)
+    except Exception as err:  # noqa: BLE001 - image readers raise many kinds; all mean "not that image"
+        raise UsageError(f"--published {text!r}: Fig5.png is not a heat map like the paper's fig 5 ({err})") from None
     return png
 
 
 def _main(args: argparse.Namespace) -> int:
+    if args.out is not None and not args.out.strip():  # not the default folder, not the current one
+        raise UsageError("--out: empty path; name the folder to write into")
     if args.figures == ["consultant"]:  # the DQN experiment (asrn[deep]) lives in its own module
         from asrn.experiments.consultant import reproduce_consultant
 
@@ -144,7 +158,8 @@ def _main(args: argparse.Namespace) -> int:
         md, html = write_reproduce_report(output.path)
     finally:  # whatever was written, even by an interrupted run, is asrn's to replace next time
         output.record(*[f for f in files if (output.path / f).is_file()])
-    print(f"asrn reproduce: {', '.join(figures)} in {timings['total']:.1f} s -> {os.fspath(md)}, {os.fspath(html)}")
+    done = f"asrn reproduce: {', '.join(figures)} in {timings['total']:.1f} s -> {os.fspath(md)}, {os.fspath(html)}"
+    print(clean_terminal(done))
     return 0
 
 
