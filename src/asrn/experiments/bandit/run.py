@@ -200,6 +200,10 @@ def run_fig4(
 def _grid_counts(grid: GridFigure, seed: np.random.SeedSequence, with_asrn: bool, progress: Progress) -> np.ndarray:
     """Agents preferring right per cell. One sigma_left row per call (for the progress bar); agents
     are numbered over the whole grid, so the numbers are those of one call."""
+    from asrn._validate import check_memory
+
+    # the counts, and the figure's and table's copies of them
+    check_memory(32.0 * grid.n_left * grid.n_right, f"fig 5's grid of {grid.n_left} x {grid.n_right} cells")
     counts = np.empty((grid.n_left, grid.n_right), dtype=np.int64)
     for i in range(grid.n_left):
         run = _simulate(
