@@ -221,3 +221,51 @@ def test_a_spec_or_state_that_is_not_a_regular_file_is_refused_instead_of_read(t
     assert code == 2 and ("is not a regular file" in error_line(err) or "cannot read spec" in error_line(err))
     with pytest.raises(ValueError, match="not a regular file|cannot read"):
         ASRN.load(path)
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (b"not a png", "Fig5.png is not a heat map like the paper's fig 5"),
+        (b"\x89PNG\r\n\x1a\n" + b"\x00" * 64, "Fig5.png is not a heat map like the paper's fig 5"),
+        (None, "holds no Fig5.png"),
+    ],
+)
+def test_a_bad_published_figure_is_refused_before_the_run(tmp_path, content, match):
+    from hardening_support import cli, error_line
+
+    pub = tmp_path / "pub"
+    pub.mkdir()
+    if content is not None:
+        (pub / "Fig5.png").write_bytes(content)
+    code, _, err = cli(["reproduce", "fig5", "--published", str(pub), "--out", str(tmp_path / "out")])
+    assert code == 2 and match in error_line(err)
+    assert not (tmp_path / "out").exists()  # refused before anything ran or was written
+
+
+def test_a_plain_image_that_is_not_a_heat_map_is_refused(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hardening_support import cli, error_line
+
+    pub = tmp_path / "pub"
+    pub.mkdir()
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0], color="red")
+    fig.savefig(pub / "Fig5.png")
+    plt.close(fig)
+    code, _, err = cli(["reproduce", "fig5", "--published", str(pub), "--out", str(tmp_path / "out")])
+    assert code == 2 and "no viridis heat map found" in error_line(err)
+
+
+@pytest.mark.parametrize("argv", [["reproduce", "fig2", "--out", ""], ["reproduce", "consultant", "--out", " "]])
+def test_reproduce_refuses_an_empty_out(tmp_path, monkeypatch, argv):
+    from hardening_support import cli, error_line
+
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli(argv)
+    assert code == 2 and "--out: empty path" in error_line(err)
+    assert list(tmp_path.iterdir()) == []  # neither the current folder nor a default one was written

@@ -166,3 +166,8 @@ def test_a_pool_of_more_workers_than_memory_holds_is_refused_before_anything_is_
         code, _, err = cli(["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "100000", *extra])
         assert code == 2 and "a pool of 100000 worker processes (--workers 100000) needs about" in error_line(err)
         assert not (tmp_path / "out").exists()
+
+
+def test_a_fig5_grid_that_cannot_fit_is_refused_before_allocating(tmp_path):
+    code, _, err = cli(["reproduce", "fig5", "--grid", "100000", "--no-progress", "--out", str(tmp_path / "o")])
+    assert code == 2 and "fig 5's grid of 100000 x 100000 cells needs about 298.0 GiB of memory" in error_line(err)
