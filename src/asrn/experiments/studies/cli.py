@@ -44,7 +44,7 @@ def _options(args: argparse.Namespace) -> tuple[int, int]:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from asrn._io import OutputDir
+    from asrn._io import OutputDir, clean_terminal
     from asrn.experiments.studies.plot import plot_study
     from asrn.experiments.studies.report import write_studies_report
     from asrn.experiments.studies.run import run_study
@@ -61,5 +61,5 @@ def _main(args: argparse.Namespace) -> int:
         run_study(study, owner, agents=agents, seed=seed, smoke=args.smoke, progress=lambda s: print(s, flush=True))
         figures[study] = plot_study(study, owner)
     md, html = write_studies_report(owner, studies, figures)
-    print(f"wrote {md} and {html} in {time.perf_counter() - start:.1f} s")
+    print(clean_terminal(f"wrote {md} and {html} in {time.perf_counter() - start:.1f} s"))
     return 0
