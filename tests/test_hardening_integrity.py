@@ -287,3 +287,22 @@ def test_random_scheme_states_load_or_raise_a_value_error(key, value):
         ASRN.from_state_dict(state)
     except ValueError:
         pass
+
+
+def test_a_sweep_written_before_digests_resumes_without_rerunning_and_is_upgraded(finished):
+    out, table = finished
+    for path in (out / "units").glob("*.json"):
+        _edit_json(path, lambda r: (r.pop("digest"), r.pop("spec_digest")))
+    _edit_json(out / "manifest.json", lambda m: m.pop("results"))
+    (out / ".asrn-written.json").unlink()
+    (out / ".lock").write_text("")  # what the earlier version left beside its units
+    code, _, err = cli(["report", str(out)])
+    assert code == 2 and "earlier asrn that kept no digest of its table" in error_line(err)
+    code, stdout, err = _resume(out)
+    assert code == 0 and "6 already finished, 0 run" in stdout, err
+    assert (out / "results.csv").read_bytes() == table
+    assert all("digest" in json.loads(p.read_text()) for p in (out / "units").glob("*.json"))
+    assert cli(["report", str(out)])[0] == 0
+    _edit_json(_unit(out), lambda r: r.pop("digest"))  # now a current sweep: a file without digest reruns
+    code, stdout, _ = _resume(out)
+    assert code == 0 and "5 already finished, 1 run" in stdout

@@ -515,11 +515,15 @@ def _clean_temporaries(units_dir: Path) -> int:
 MAX_UNIT_BYTES = 16 * 1024 * 1024
 
 
-def _load_finished(units_dir: Path, units: list[Unit], spec: SweepSpec) -> dict[str, dict[str, Any]]:
+def _load_finished(
+    units_dir: Path, units: list[Unit], spec: SweepSpec, legacy: bool = False
+) -> dict[str, dict[str, Any]]:
     """The unit files that pass every check; anything else counts as missing (its unit reruns).
 
     Something other than a plain file where a unit file is due (a folder, a link) is refused:
-    asrn did not write it and will not replace it.
+    asrn did not write it and will not replace it. ``legacy``: the sweep was started by an asrn
+    whose unit files carried no digest; such a file that passes the other checks is kept and
+    rewritten with its digest, so that no finished work is rerun.
     """
     records = {}
     digest = spec.digest()
@@ -539,6 +543,11 @@ def _load_finished(units_dir: Path, units: list[Unit], spec: SweepSpec) -> dict[
             record = read_json(path, "unit")
         except ValueError:
             continue
+        if legacy and isinstance(record, dict) and "digest" not in record:
+            record = {**record, "spec_digest": digest}
+            record["digest"] = _unit_digest(record)
+            if _unit_ok(record, unit, spec.experiment, digest):
+                _write_unit(path, record)
         if _unit_ok(record, unit, spec.experiment, digest):
             records[unit.uid] = record
     return records
@@ -694,6 +703,11 @@ def read_results(out: str | os.PathLike[str]) -> tuple[list[dict[str, Any]], dic
     types, expected = manifest.get("columns"), manifest.get("results")
     path = out / "results.csv"
     st = _lstat(path)
+    if "results" not in manifest and types:
+        raise SweepDirError(
+            f"{os.fspath(out)!r} was written by an earlier asrn that kept no digest of its table: run the sweep "
+            "once more with --resume (it reruns nothing) to check and record it"
+        )
     if not types or expected is None or st is None or not stat.S_ISREG(st.st_mode):
         raise SweepDirError(f"{os.fspath(out)!r} has no results table yet; finish the sweep with --resume")
     if st.st_size > MAX_TABLE_BYTES:
@@ -842,7 +856,8 @@ def _run_locked(
     out = owner.path
     units_dir = owner.own_tree("units")
     _clean_temporaries(units_dir)
-    records = _load_finished(units_dir, units, spec)
+    # A manifest without "results" was written before unit files carried digests.
+    records = _load_finished(units_dir, units, spec, legacy="results" not in read_manifest(out))
     reused = {uid for uid, rec in records.items() if rec["status"] == "ok"}
     todo = [u for u in units if u.uid not in reused]
     if todo:
