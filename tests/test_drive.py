@@ -155,3 +155,12 @@ def test_replay_npz_round_trip_and_shape_check(tmp_path):
     np.testing.assert_array_equal(other.observations, buf.observations)
     with pytest.raises(ValueError, match="shape"):
         load_replay_npz(ReplayBuffer(4, obs, act), tmp_path / "r.npz")
+
+
+@pytest.mark.deep
+def test_a_foreign_report_file_is_refused_before_training(tmp_path):
+    from asrn.cli import main
+
+    (tmp_path / "summary.json").write_text("mine")
+    assert main(["drive", "--smoke", "--variant", "none", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert not (tmp_path / "runs" / "none_s0").exists() and (tmp_path / "summary.json").read_text() == "mine"

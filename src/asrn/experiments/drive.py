@@ -599,7 +599,7 @@ def _config_from_args(args) -> DriveConfig:
 
 
 def _main(args) -> int:
-    from asrn.experiments.drive_report import print_summary, write_report
+    from asrn.experiments.drive_report import REPORT_FILES, print_summary, write_report
 
     _require_deep()
     check_int("--seeds", args.seeds, minimum=1)
@@ -607,6 +607,7 @@ def _main(args) -> int:
     config = _config_from_args(args)
     out = OutputDir(args.out, force=True)
     out.own_tree("runs")
+    out.claim(*REPORT_FILES)  # a file of the user's there is refused now, not after hours of training
     if not args.report_only:
         for variant in args.variant:
             check_variant(variant, config)

@@ -38,6 +38,8 @@ _COLOURS = {
     "asrn": "tab:red",
 }
 _INT_FIELDS = ("seed", "episode", "steps", "step", "crashed")
+REPORT_FILES = ("episodes.csv", "evaluations.csv", "summary.json", "drive.png", "drive-seeds.png")
+"""The files the report writes at the top of the experiment directory."""
 
 
 def _read_csv(path: Path) -> list[dict[str, Any]]:
@@ -197,8 +199,7 @@ def write_report(out: OutputDir | str | os.PathLike[str]) -> dict[str, Any]:
     runs = read_runs(out.path)
     if not runs:
         raise ValueError(f"no runs found under {os.fspath(out.path / 'runs')!r}")
-    names = ("episodes.csv", "evaluations.csv", "summary.json", "drive.png", "drive-seeds.png")
-    out.claim(*names)
+    out.claim(*REPORT_FILES)
     keys = sorted(runs)
     out.write_csv("episodes.csv", [r for k in keys for r in runs[k]["episodes"]], EPISODE_FIELDS)
     out.write_csv("evaluations.csv", [r for k in keys for r in runs[k]["evaluations"]], EVAL_FIELDS)
