@@ -13,6 +13,7 @@ import numpy as np
 
 from asrn._validate import check_int, check_real
 from asrn.envs.karmed import VectorKArmedBandit
+from asrn.experiments.bandit.fig2 import FIG2
 
 LEFT, RIGHT = 0, 1
 """Arm indices: left is the "boring" arm, right the "interesting" one."""
@@ -22,13 +23,14 @@ LEFT, RIGHT = 0, 1
 class BanditArms:
     """Means and standard deviations of the two arms: arm ``a`` pays ``Normal(mu_a, sigma_a^2)``.
 
-    ``sigma_left = 0`` makes the broken-armed bandit.
+    ``sigma_left = 0`` makes the broken-armed bandit. The defaults are fig 2's arms
+    (:data:`asrn.experiments.bandit.fig2.FIG2`, a leaf module).
     """
 
-    mu_left: float = 0.0
-    sigma_left: float = 0.0
-    mu_right: float = 1.0
-    sigma_right: float = 10.0
+    mu_left: float = FIG2.mu_left
+    sigma_left: float = FIG2.sigma_left
+    mu_right: float = FIG2.mu_right
+    sigma_right: float = FIG2.sigma_right
 
     def __post_init__(self) -> None:
         for name in ("mu_left", "mu_right"):

@@ -108,25 +108,37 @@ def _argmax(x, k):
     return best
 
 
+@njit(inline="always")
+def _row(x, i):
+    """Row ``i`` of ``x``; row 0 (a view nothing reads) where ``x`` is empty."""
+    return x[max(min(i, x.shape[0] - 1), 0)]
+
+
 @njit
-def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_bins):
+def _pulls(full, two, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_bins):
     """Pulls ``t0 .. t1 - 1`` of one segment kind: the one pull-and-update of every phase.
 
     ``st`` is the agent's state ``(eps, s0, s1, s2, s3, best, best_mu, count)``; returns it
     updated. Within a segment every test of ``kind`` goes the same way (a predicted branch).
     ``full`` (a compile-time constant: two versions are compiled) adds what the common runs do
-    not need: pull windows, traces and drift. Arrays are taken out of the
+    not need: pull windows, traces and drift. ``two`` (also a constant) compiles the two-armed
+    case apart, its Q table and arms in registers. Arrays are taken out of the
     tuples once, before the loop, and the loop calls no function that takes an array: numba
     would count references to it on every pull.
     """
     literally(full)
+    literally(two)
     eps, s0, s1, s2, s3, best, best_mu, count = st
     q, mu, sd, vbuf, rbuf = buf
-    k, cap = q.shape[0], vbuf.shape[0]
+    k = 2 if two else q.shape[0]
+    cap = vbuf.shape[0]
     alpha, gamma, boot_max, decay = lr.alpha, lr.gamma, lr.boot_max, lr.decay
     noised, recording = kind >= NOISED, kind == RECORD or kind == NOISED_RECORD
     mode, stride, track_best = rec.mode, rec.stride, rec.track_best
-    n_right, loss_right, loss_left, n_best, regret = rec.n_right, rec.loss_right, rec.loss_left, rec.n_best, rec.regret
+    # The block's rows of the partial sums, indexed below by an unsigned bin: no wraparound of
+    # negative indices on every pull.
+    n_right, loss_right, loss_left = _row(rec.n_right, blk), _row(rec.loss_right, blk), _row(rec.loss_left, blk)
+    n_best, regret = _row(rec.n_best, blk), _row(rec.regret, blk)
     windows, win_stats = rec.windows, rec.win_stats
     tr_reward, tr_greedy, tr_loss, tr_q = rec.tr_reward, rec.tr_greedy, rec.tr_loss, rec.tr_q
     # With two arms the Q table and the arms also live in registers (the arrays stay the record):
@@ -137,7 +149,7 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
         # Act: greedy is the highest Q (ties to the lowest index); one uniform decides both
         # whether to explore and, as u / eps is then uniform on [0, 1), which of k equal parts
         # (counted from the top, which keeps the two-armed draws).
-        if k == 2:
+        if two:
             greedy = 1 if q1 > q0 else 0
         else:
             greedy = 0
@@ -145,11 +157,21 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
                 if q[j] > q[greedy]:
                     greedy = j
         u, s0, s1, s2, s3 = uniform(s0, s1, s2, s3)
-        arm = k - 1 - min(int(u * k / eps), k - 1) if u < eps else greedy
         # The raw reward and v = |alpha * delta| from it (paper eq. 1).
-        if k == 2:
-            q_a, mu_a, sd_a = (q1, mu1, sd1) if arm == 1 else (q0, mu0, sd0)
+        if two:
+            # The same arm as below (int(x) is 0 exactly when x < 1), chosen by branches: greedy
+            # rarely changes, so the branch is predicted and Q's chain from pull to pull waits on
+            # no comparison.
+            if u < eps:
+                arm = 1 if u * k / eps < 1.0 else 0
+            else:
+                arm = greedy
+            if arm == 1:
+                q_a, mu_a, sd_a = q1, mu1, sd1
+            else:
+                q_a, mu_a, sd_a = q0, mu0, sd0
         else:
+            arm = k - 1 - min(int(u * k / eps), k - 1) if u < eps else greedy
             q_a, mu_a, sd_a = q[arm], mu[arm], sd[arm]
         r = mu_a
         if sd_a > 0.0:
@@ -157,7 +179,7 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
             r = r + sd_a * z
         boot = q_a
         if boot_max:
-            if k == 2:
+            if two:
                 boot = max(q0, q1)
             else:
                 for j in range(k):
@@ -178,21 +200,22 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
             rbuf[count % cap] = r
             count += 1
         step = alpha * (r_used + rest)
-        q[arm] = q_a + step
-        if k == 2:
+        if two:
             q0, q1 = (q0, q_a + step) if arm == 1 else (q_a + step, q1)
+        else:
+            q[arm] = q_a + step
         loss = abs(step)
         # Records: block partial sums, per-agent window sums, traces.
         if mode >= 1:
-            tb = t if stride == 1 else t // stride
+            tb = np.uint64(t if stride == 1 else t // stride)
             if greedy == 1:
-                n_right[blk, tb] += 1
-                loss_right[blk, tb] += loss
+                n_right[tb] += 1
+                loss_right[tb] += loss
             else:
-                loss_left[blk, tb] += loss
+                loss_left[tb] += loss
             if track_best:
-                n_best[blk, tb] += greedy == best
-                regret[blk, tb] += best_mu - mu_a
+                n_best[tb] += greedy == best
+                regret[tb] += best_mu - mu_a
             for w in range(windows.shape[0] if full else 0):
                 if windows[w, 0] <= t < windows[w, 1]:
                     c = 0 if greedy == 1 else 2
@@ -202,8 +225,11 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
                 tr_reward[a, t] = r
                 tr_greedy[a, t] = greedy
                 tr_loss[a, t] = loss
-                for j in range(k):
-                    tr_q[a, t, j] = q[j]
+                if two:
+                    tr_q[a, t, 0], tr_q[a, t, 1] = q0, q1
+                else:
+                    for j in range(k):
+                        tr_q[a, t, j] = q[j]
         if full and drift > 0.0:
             # The reward came from the current means; then every mean takes its step, in arm order.
             for j in range(k):
@@ -215,6 +241,8 @@ def _pulls(full, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_
                     best = j
             best_mu = mu[best]
             mu0, mu1 = mu[0], mu[1]
+    if two:
+        q[0], q[1] = q0, q1
     return eps, s0, s1, s2, s3, best, best_mu, count
 
 
@@ -304,10 +332,14 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise):
         switch = arms.starts[piece + 1] if piece + 1 < n_pieces else n_pulls
         end = min(phase_end, switch, n_pulls)
         drift, nb = arms.drift, sc.n_bins
-        if full:
-            st = _pulls(True, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+        if full and k == 2:
+            st = _pulls(True, True, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+        elif full:
+            st = _pulls(True, False, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+        elif k == 2:
+            st = _pulls(False, True, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
         else:
-            st = _pulls(False, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+            st = _pulls(False, False, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
         if fit_after and end == phase_end:
             _fit(vbuf, rbuf, st[7], sc, edges, noise)
             if sc.refit != WINDOW:
