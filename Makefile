@@ -32,8 +32,10 @@ reproduce: $(VENV)/.core
 lint: $(VENV)/.dev
 	$(BIN)/ruff check .
 
-test: lint
+# What CI runs (.ci/run): the linter, the tests, then the API reference with warnings as errors.
+test: lint $(VENV)/.docs
 	$(BIN)/pytest
+	$(BIN)/mkdocs build --strict
 
 # The API reference from the docstrings, warnings as errors; the site goes to site/.
 docs: $(VENV)/.docs
