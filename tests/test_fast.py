@@ -56,7 +56,7 @@ def test_fit_equals_scheme_fit(binning, K, B):
 
 
 def test_bin_rule_equals_scheme_bin_index():
-    from asrn.learners.fast._kernel_fit import bin_of as _bin_of
+    from asrn._scheme_kernels import bin_of as _bin_of
     from asrn.scheme import bin_index
 
     # Equal edges (a deterministic arm's v = 0 repeated): v lands in the last of them.

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from asrn._frozen_kernel import frozen_scale
+from asrn._scheme_kernels import frozen_scale
 from asrn.learners._kernels import abs_td, add_noise
 from asrn.scheme import ASRNFit, noise_std
 

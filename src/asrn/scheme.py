@@ -411,7 +411,7 @@ class ASRN:
         """
         if self._fit is None or self.config.refit != "frozen":
             raise ValueError("frozen_noise needs a calibrated scheme with refit='frozen'")
-        from asrn._frozen_kernel import frozen_scale  # compiled: one call instead of a dozen numpy ones
+        from asrn._scheme_kernels import frozen_scale  # compiled: one call instead of a dozen numpy ones
 
         v = np.asarray(v, dtype=np.float64)
         scale = np.empty(v.shape)

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import literally, njit, prange
 
+from asrn._scheme_kernels import bin_of
 from asrn.learners.fast._kernel_fit import fit_into
 from asrn.learners.fast._rng import normal, seed_agent, uniform
 
@@ -189,9 +190,7 @@ def _pulls(full, two, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, nois
         # ASRN: record the pair, or learn from r' ~ Normal(r, N_b^2), b the bin of v (eq. 4).
         r_used = r
         if noised:
-            b = 0
-            for j in range(1, n_bins):
-                b += edges[j] <= v
+            b = bin_of(v, edges, n_bins)
             if noise[b] > 0.0:
                 z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
                 r_used = r + noise[b] * z

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
+from asrn._scheme_kernels import bin_of
 from asrn._validate import check_choice, check_int
 
 _U64 = np.uint64
@@ -108,19 +109,6 @@ def fit_into(v, r, n_bins, uniform, edges, noise):
     for b in range(n_bins):
         noise[b] = math.sqrt(max(s_max * s_max - S[b] * S[b], 0.0))
     return S
-
-
-@njit
-def bin_of(v, edges, n_bins):
-    """The largest ``b`` with ``edges[b] <= v``; 0 below every edge (the top bin is open).
-
-    Edges ascend, so that ``b`` is the count of edges ``1..B-1`` at or below ``v``: counted without
-    branches, since where ``v`` falls is unpredictable from one pull to the next.
-    """
-    b = 0
-    for j in range(1, n_bins):
-        b += edges[j] <= v
-    return b
 
 
 @njit(cache=True)

@@ -1,4 +1,5 @@
-"""Compiled kernel of ASRN's frozen apply phase (:meth:`asrn.scheme.ASRN.frozen_noise`).
+"""The scheme's maths compiled: the bin rule (shared by the bandit simulator's kernels) and the
+frozen apply phase of :meth:`asrn.scheme.ASRN.frozen_noise`.
 
 A deep learner calls the frozen scheme once per gradient step on a small batch (32-256 update
 magnitudes). Between torch's forward and backward passes the caches are cold, and each of the
@@ -11,6 +12,20 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+
+@njit(inline="always")
+def bin_of(v, edges, n_bins):
+    """The largest ``b`` with ``edges[b] <= v``; 0 below every edge (the top bin is open): the rule
+    of :func:`asrn.scheme.bin_index`.
+
+    Edges ascend, so that ``b`` is the count of edges ``1..B-1`` at or below ``v``: counted without
+    branches, since where ``v`` falls is unpredictable from one update to the next.
+    """
+    b = 0
+    for j in range(1, n_bins):
+        b += edges[j] <= v
+    return b
 
 
 @njit(cache=True, nogil=True)
@@ -27,14 +42,7 @@ def frozen_scale(v: np.ndarray, edges: np.ndarray, N: np.ndarray, scale: np.ndar
         x = v[i]
         if not (x >= 0.0 and x < np.inf):
             return -1.0
-        lo, hi = 0, n_edges  # binary search: lo = the number of edges <= x
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if edges[mid] <= x:
-                lo = mid + 1
-            else:
-                hi = mid
-        s = N[lo - 1] if lo > 0 else N[0]
+        s = N[bin_of(x, edges, n_edges)]
         scale[i] = s
         total += s * s
     return total
