@@ -295,6 +295,13 @@ class ASRNConfig:
         if self.uniform_sigma is not None:
             check_real("uniform_sigma", self.uniform_sigma, low=0.0)
 
+    def fit(self, v: Any, r: Any) -> ASRNFit:
+        """:func:`fit` with these settings; with ``uniform_sigma`` every bin's noise is that sigma."""
+        fitted = fit(v, r, self.n_bins, self.binning)
+        if self.uniform_sigma is None:
+            return fitted
+        return ASRNFit(edges=fitted.edges, S=fitted.S, N=np.full_like(fitted.S, self.uniform_sigma))
+
     @property
     def window_size(self) -> int:
         return self.window if self.window is not None else self.calibration
@@ -478,9 +485,7 @@ class ASRN:
         if cfg.refit == "window":
             del self._v[: -cfg.window_size]
             del self._r[: -cfg.window_size]
-        self._fit = fit(np.array(self._v), np.array(self._r), cfg.n_bins, cfg.binning)
-        if cfg.uniform_sigma is not None:
-            self._fit = ASRNFit(edges=self._fit.edges, S=self._fit.S, N=np.full_like(self._fit.S, cfg.uniform_sigma))
+        self._fit = cfg.fit(np.array(self._v), np.array(self._r))
         self._since_fit = 0
         if cfg.refit != "window":
             self._v, self._r = [], []
@@ -631,9 +636,7 @@ class ASRNBatch:
         order = np.arange(min(self._count, capacity))
         if self._count > capacity:
             order = np.roll(order, -(self._count % capacity))
-        self.fitted = fit(self._v[order].T, self._r[order].T, cfg.n_bins, cfg.binning)
-        if cfg.uniform_sigma is not None:
-            self.fitted = ASRNFit(self.fitted.edges, self.fitted.S, np.full_like(self.fitted.S, cfg.uniform_sigma))
+        self.fitted = cfg.fit(self._v[order].T, self._r[order].T)
         self._since_fit = 0
         if cfg.refit != "window":
             self._count = 0
