@@ -32,12 +32,12 @@ class _FeatureBandit(gym.Env):
 
     def __init__(
         self,
-        n_features: int,
-        mu_boring: float,
-        sigma_boring: float,
-        mu_interesting: float,
-        sigma_interesting: float,
-        episode_length: int,
+        n_features: int = 8,
+        mu_boring: float = 0.0,
+        sigma_boring: float = 0.0,
+        mu_interesting: float = 1.0,
+        sigma_interesting: float = 10.0,
+        episode_length: int = 100,
     ):
         self.n_features = check_int("n_features", n_features, minimum=1)
         self.mu = np.array([check_real("mu_boring", mu_boring), check_real("mu_interesting", mu_interesting)])
@@ -49,7 +49,11 @@ class _FeatureBandit(gym.Env):
         )
         self.episode_length = check_int("episode_length", episode_length, minimum=1)
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(self.n_features,), dtype=np.float32)
+        self.action_space = self._action_space()
         self._t = 0
+
+    def _action_space(self) -> spaces.Space:
+        raise NotImplementedError
 
     def _choice(self, action: Any) -> int:
         """``BORING`` or ``INTERESTING`` for ``action`` (``ValueError`` for an invalid one)."""
@@ -119,17 +123,8 @@ class DeepBanditEnv(_FeatureBandit):
     - v0: the initial version.
     """
 
-    def __init__(
-        self,
-        n_features: int = 8,
-        mu_boring: float = 0.0,
-        sigma_boring: float = 0.0,
-        mu_interesting: float = 1.0,
-        sigma_interesting: float = 10.0,
-        episode_length: int = 100,
-    ):
-        super().__init__(n_features, mu_boring, sigma_boring, mu_interesting, sigma_interesting, episode_length)
-        self.action_space = spaces.Discrete(2)
+    def _action_space(self) -> spaces.Space:
+        return spaces.Discrete(2)
 
     def _choice(self, action: Any) -> int:
         if not self.action_space.contains(action):
@@ -187,17 +182,8 @@ class ContinuousDeepBanditEnv(_FeatureBandit):
     - v0: the initial version.
     """
 
-    def __init__(
-        self,
-        n_features: int = 8,
-        mu_boring: float = 0.0,
-        sigma_boring: float = 0.0,
-        mu_interesting: float = 1.0,
-        sigma_interesting: float = 10.0,
-        episode_length: int = 100,
-    ):
-        super().__init__(n_features, mu_boring, sigma_boring, mu_interesting, sigma_interesting, episode_length)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+    def _action_space(self) -> spaces.Space:
+        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
     def _choice(self, action: Any) -> int:
         try:
