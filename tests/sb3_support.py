@@ -8,6 +8,12 @@ import pytest
 th = pytest.importorskip("torch")
 
 
+def linear_model_kwargs() -> dict:
+    """Constructor settings of the tiny linear models whose updates the tests work out by hand
+    (a fresh dict each time: SB3 adds its own keys to ``policy_kwargs``)."""
+    return dict(record_td=True, batch_size=4, learning_starts=0, policy_kwargs=dict(net_arch=[]), seed=0, device="cpu")
+
+
 def weights(model) -> list:
     """Every tensor of the model's policy (networks and their targets), cloned."""
     return [p.detach().clone() for p in model.policy.state_dict().values()]

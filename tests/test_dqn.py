@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 from asrn.envs.deep_bandit import DeepBanditEnv  # noqa: E402
 from asrn.learners.dqn import ASRNDQN  # noqa: E402
 from asrn.scheme import ASRNConfig  # noqa: E402
-from sb3_support import one_torch_thread, replay_fixed_batch, same, weights  # noqa: E402, F401
+from sb3_support import linear_model_kwargs, one_torch_thread, replay_fixed_batch, same, weights  # noqa: E402, F401
 
 pytestmark = pytest.mark.deep
 
@@ -69,13 +69,8 @@ def _linear_model(asrn: ASRNConfig | None, noise_timing: str = "replay") -> ASRN
         DummyVecEnv([lambda: DeepBanditEnv(n_features=2)]),
         asrn=asrn,
         noise_timing=noise_timing,
-        record_td=True,
         gamma=GAMMA,
-        batch_size=4,
-        learning_starts=0,
-        policy_kwargs=dict(net_arch=[]),
-        seed=0,
-        device="cpu",
+        **linear_model_kwargs(),
     )
     with th.no_grad():
         for net, (w, b) in ((model.q_net, (W_ONLINE, B_ONLINE)), (model.q_net_target, (W_TARGET, B_TARGET))):

@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 from asrn.envs.deep_bandit import ContinuousDeepBanditEnv  # noqa: E402
 from asrn.learners import ASRNSAC, ASRNTD3  # noqa: E402
 from asrn.scheme import ASRNConfig, fit  # noqa: E402
-from sb3_support import one_torch_thread, replay_fixed_batch, same, weights  # noqa: E402, F401
+from sb3_support import linear_model_kwargs, one_torch_thread, replay_fixed_batch, same, weights  # noqa: E402, F401
 
 pytestmark = pytest.mark.deep
 
@@ -59,13 +59,8 @@ def _linear_model(cls, asrn: ASRNConfig):
         "MlpPolicy",
         DummyVecEnv([lambda: ContinuousDeepBanditEnv(n_features=2)]),
         asrn=asrn,
-        record_td=True,
         gamma=GAMMA,
-        batch_size=4,
-        learning_starts=0,
-        policy_kwargs=dict(net_arch=[]),
-        seed=0,
-        device="cpu",
+        **linear_model_kwargs(),
         **extra,
     )
     with th.no_grad():
