@@ -105,7 +105,7 @@ def test_drive_smoke_end_to_end_with_resume(tmp_path):
 
 
 @pytest.mark.deep
-def test_resumed_run_equals_an_uninterrupted_one(tmp_path):
+def test_a_resumed_run_noises_as_many_rewards_as_an_uninterrupted_one(tmp_path):
     pytest.importorskip("highway_env")
     from asrn.experiments.drive import run_seed
 
@@ -115,8 +115,10 @@ def test_resumed_run_equals_an_uninterrupted_one(tmp_path):
     resumed = run_seed("uniform-matched", 3, out_dir=tmp_path / "b", config=cfg, progress=False)
     assert whole["asrn_noise_rms"] == pytest.approx(0.3)
     assert _rows(tmp_path / "a/runs/uniform-matched_s3/evaluations.csv")[-1]["step"] == "80"
-    # The episode cut by the interruption differs; everything the learner learned before it matches.
-    assert resumed["asrn_noised"] == whole["asrn_noised"]
+    # The episode cut by the interruption is lost and the environment reseeded, so the trajectories
+    # part; the learner's updates, and so the noised rewards, are counted alike.
+    assert resumed["asrn_noised"] == whole["asrn_noised"] > 0
+    assert resumed["steps"] == whole["steps"] == cfg.steps
 
 
 @pytest.mark.deep

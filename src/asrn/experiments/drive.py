@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 
 from asrn._io import OutputDir, UsageError, read_json, write_csv_atomic, write_json_atomic
-from asrn._validate import check_choice, check_int, check_real, check_seed
+from asrn._validate import check_int, check_real, check_seed
 from asrn.experiments.deep import (
     DeepConfig,
     check_variant,
@@ -211,8 +211,7 @@ def run_seed(
         "finished", "config"}``.
     """
     config = config if config is not None else DriveConfig()
-    check_choice("variant", variant, DRIVE_VARIANTS)
-    check_variant(variant, config)
+    check_variant(variant, config, DRIVE_VARIANTS)
     seed = check_seed(seed)
     run_dir = Path(out_dir) / "runs" / f"{variant}_s{seed}"
     done_file = run_dir / "done.json"
@@ -610,7 +609,7 @@ def _main(args) -> int:
     out.claim(*REPORT_FILES)  # a file of the user's there is refused now, not after hours of training
     if not args.report_only:
         for variant in args.variant:
-            check_variant(variant, config)
+            check_variant(variant, config, DRIVE_VARIANTS)
         for variant in args.variant:
             for seed in seeds:
                 _run_and_print(variant, seed, out.path, config, progress=not args.no_progress)
@@ -654,8 +653,7 @@ class DriveParams(DriveConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_choice("variant", self.variant, DRIVE_VARIANTS)
-        check_variant(self.variant, self)
+        check_variant(self.variant, self, DRIVE_VARIANTS)
         if not self.out_dir.strip():
             raise ValueError("out_dir must name a folder")
         _require_deep()
