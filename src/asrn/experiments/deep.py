@@ -90,6 +90,17 @@ class DeepConfig:
         return max(self.learned_transitions() // 10, self.n_bins)
 
 
+def require_deep(what: str, modules: tuple[str, ...] = ("torch", "stable_baselines3")) -> None:
+    """Refuse (:class:`~asrn._io.UsageError`) to run ``what`` without the modules of the deep extra."""
+    import importlib.util
+
+    from asrn._io import UsageError
+
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UsageError(f"{what} needs {', '.join(missing)}: pip install 'asrn[deep]'")
+
+
 def check_variant(variant: str, config: DeepConfig, allowed: tuple[str, ...] = VARIANTS) -> str:
     """``variant`` if it is one of ``allowed`` and its settings are complete."""
     check_choice("variant", variant, allowed)
@@ -226,6 +237,7 @@ __all__ = [
     "asrn_config",
     "check_seed",
     "check_variant",
+    "require_deep",
     "make_model",
     "matched_sigma",
     "noise_record",

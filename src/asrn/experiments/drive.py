@@ -54,13 +54,14 @@ from typing import Any
 
 import numpy as np
 
-from asrn._io import OutputDir, UsageError, read_json, write_csv_atomic, write_json_atomic
+from asrn._io import OutputDir, read_json, write_csv_atomic, write_json_atomic
 from asrn._validate import check_int, check_real, check_seed
 from asrn.experiments.deep import (
     DeepConfig,
     check_variant,
     make_model,
     noise_record,
+    require_deep,
     set_vec_normalize_state,
     vec_normalize_state,
     wrap_env,
@@ -600,7 +601,7 @@ def _config_from_args(args) -> DriveConfig:
 def _main(args) -> int:
     from asrn.experiments.drive_report import REPORT_FILES, print_summary, write_report
 
-    _require_deep()
+    require_deep("the drive", ("torch", "stable_baselines3", "highway_env"))
     check_int("--seeds", args.seeds, minimum=1)
     seeds = [check_seed(args.seed_start + k, "--seed-start + k") for k in range(args.seeds)]
     config = _config_from_args(args)
@@ -630,14 +631,6 @@ def _run_and_print(variant: str, seed: int, out_dir: Path, config: DriveConfig, 
     )
 
 
-def _require_deep() -> None:
-    import importlib.util
-
-    missing = [m for m in ("torch", "stable_baselines3", "highway_env") if importlib.util.find_spec(m) is None]
-    if missing:
-        raise UsageError(f"the drive needs {', '.join(missing)}: pip install 'asrn[deep]'")
-
-
 # --------------------------------------------------------------------------------------------
 # Sweep entry
 # --------------------------------------------------------------------------------------------
@@ -656,7 +649,7 @@ class DriveParams(DriveConfig):
         check_variant(self.variant, self, DRIVE_VARIANTS)
         if not self.out_dir.strip():
             raise ValueError("out_dir must name a folder")
-        _require_deep()
+        require_deep("the drive", ("torch", "stable_baselines3", "highway_env"))
 
     def config(self) -> DriveConfig:
         values = {k: v for k, v in asdict(self).items() if k not in ("variant", "out_dir")}

@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 from pathlib import Path
 from typing import Any
 
-from asrn._io import OutputDir, UsageError, read_json
+from asrn._io import OutputDir, read_json
 from asrn._validate import check_int, check_seed
 from asrn.experiments.consultant.config import ALGO_NAMES, ConsultantConfig
-from asrn.experiments.deep import VARIANTS
+from asrn.experiments.deep import VARIANTS, require_deep
 
 DEFAULT_VARIANTS = ("none", "uniform", "asrn")
 
@@ -69,10 +68,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _require_deep(variants: list[str]) -> None:
-    needs = ["torch", "stable_baselines3"] + (["sb3_contrib"] if "qrdqn" in variants else [])
-    missing = [m for m in needs if importlib.util.find_spec(m) is None]
-    if missing:
-        raise UsageError(f"the consultant needs {', '.join(missing)}: pip install 'asrn[deep]'")
+    require_deep("the consultant", ("torch", "stable_baselines3") + (("sb3_contrib",) if "qrdqn" in variants else ()))
 
 
 def reproduce_consultant(out: Path, force: bool = False, progress: bool = True) -> int:
