@@ -93,6 +93,17 @@ def test_memory_estimate_says_what_is_needed_and_what_there_is(monkeypatch):
     check_memory(1e30, "a run")  # nothing can tell: no refusal
 
 
+def test_small_estimates_pass_without_reading_the_system(monkeypatch):
+    def unreadable():
+        raise AssertionError("read for an estimate under ALWAYS_AVAILABLE")
+
+    monkeypatch.setattr(validate, "available_memory", unreadable)
+    check_memory(validate.ALWAYS_AVAILABLE - 1, "a small run")
+    monkeypatch.setattr(validate, "available_memory", lambda: validate.ALWAYS_AVAILABLE // 2)
+    with pytest.raises(ValueError, match="a run needs about 64.0 MiB"):
+        check_memory(validate.ALWAYS_AVAILABLE, "a run")
+
+
 def test_available_memory_reads_meminfo_and_falls_back(monkeypatch):
     first = available_memory()
     assert first is None or first > 0

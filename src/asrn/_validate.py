@@ -112,14 +112,22 @@ def format_bytes(n: float) -> str:
     return f"{n:.1f} EiB"  # pragma: no cover
 
 
+ALWAYS_AVAILABLE = 64 * 2**20
+"""Bytes that :func:`check_memory` takes as free on any machine that runs Python: 64 MiB."""
+
+
 def check_memory(needed: float, what: str, fraction: float = 0.9) -> None:
     """Refuse a run that would need more than ``fraction`` of the available memory.
 
     ``needed`` is an estimate in bytes made before allocating (array sizes times item sizes);
     ``what`` names the run and the settings that make it that big. Raises :class:`ValueError`
     saying how much is needed and how much there is, so that a run that cannot fit stops at once
-    instead of after a partial allocation or deep in swap.
+    instead of after a partial allocation or deep in swap. Estimates under
+    :data:`ALWAYS_AVAILABLE` pass without reading the system's figures (a small simulation is
+    called in loops: the read would cost more than the run).
     """
+    if needed < ALWAYS_AVAILABLE:
+        return
     available = available_memory()
     if available is None:
         return

@@ -116,26 +116,34 @@ def _row(x, i):
 
 
 @njit
-def _pulls(full, two, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, noise, n_bins):
+def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
     """Pulls ``t0 .. t1 - 1`` of one segment kind: the one pull-and-update of every phase.
 
-    ``st`` is the agent's state ``(eps, s0, s1, s2, s3, best, best_mu, count)``; returns it
-    updated. Within a segment every test of ``kind`` goes the same way (a predicted branch).
-    ``full`` (a compile-time constant: two versions are compiled) adds what the common runs do
-    not need: pull windows, traces and drift. ``two`` (also a constant) compiles the two-armed
-    case apart, its Q table and arms in registers. Arrays are taken out of the
-    tuples once, before the loop, and the loop calls no function that takes an array: numba
-    would count references to it on every pull.
+    ``seg`` is ``(kind, t0, t1, blk, a, drift, n_bins)``: the segment, the agent's block and local
+    index, the arms' drift and the scheme's bins; ``st`` is the agent's state ``(eps, s0, s1, s2,
+    s3, best, best_mu, count)``, returned updated.
+
+    Three flags are compile-time constants (numba compiles one version per combination that
+    :func:`_run_agent` calls): ``full`` adds what the common runs do not need (pull windows,
+    traces, drift and the best-arm records); ``two`` compiles the two-armed case apart, its Q
+    table and arms in registers; ``plain`` compiles a segment whose rewards pass unchanged (every
+    pull without ASRN) without the scheme's work. Within a segment every other test of ``kind``
+    goes the same way (a predicted branch). Arrays are taken out of the tuples once, before the
+    loop, and the loop calls no function that takes an array: numba would count references to it
+    on every pull.
     """
     literally(full)
     literally(two)
+    literally(plain)
+    kind, t0, t1, blk, a, drift, n_bins = seg
     eps, s0, s1, s2, s3, best, best_mu, count = st
     q, mu, sd, vbuf, rbuf = buf
     k = 2 if two else q.shape[0]
     cap = vbuf.shape[0]
     alpha, gamma, boot_max, decay = lr.alpha, lr.gamma, lr.boot_max, lr.decay
-    noised, recording = kind >= NOISED, kind == RECORD or kind == NOISED_RECORD
-    mode, stride, track_best = rec.mode, rec.stride, rec.track_best
+    noised = not plain and kind >= NOISED
+    recording = not plain and (kind == RECORD or kind == NOISED_RECORD)
+    mode, stride, track_best = rec.mode, rec.stride, full and rec.track_best
     # The block's rows of the partial sums, indexed below by an unsigned bin: no wraparound of
     # negative indices on every pull.
     n_right, loss_right, loss_left = _row(rec.n_right, blk), _row(rec.loss_right, blk), _row(rec.loss_left, blk)
@@ -163,8 +171,11 @@ def _pulls(full, two, kind, t0, t1, blk, a, st, lr, drift, rec, buf, edges, nois
             # The same arm as below (int(x) is 0 exactly when x < 1), chosen by branches: greedy
             # rarely changes, so the branch is predicted and Q's chain from pull to pull waits on
             # no comparison.
+            # The rule below for k = 2 (arm 1 where u * 2 / eps < 1) without its division, which
+            # would sit on the chain that Q waits on: for doubles u < eps the rounded quotient
+            # u * 2 / eps is below 1 exactly when u < eps / 2, both scalings by 2 being exact.
             if u < eps:
-                arm = 1 if u * k / eps < 1.0 else 0
+                arm = 1 if u < 0.5 * eps else 0
             else:
                 arm = greedy
             if arm == 1:
@@ -324,21 +335,25 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise):
     # Explicit integer types keep one signature for every call of _pulls.
     st = (lr.eps0, s0, s1, s2, s3, np.int64(best), mu[best], np.int64(0))
     n_pieces = arms.starts.shape[0]
-    full = rec.windows.shape[0] > 0 or rec.mode == 2 or arms.drift > 0.0
+    full = rec.windows.shape[0] > 0 or rec.mode == 2 or arms.drift > 0.0 or rec.track_best
     piece, t = 0, np.int64(0)
     while t < n_pulls:
         kind, phase_end, fit_after = _phase(t, n_pulls, sc)
         switch = arms.starts[piece + 1] if piece + 1 < n_pieces else n_pulls
         end = min(phase_end, switch, n_pulls)
-        drift, nb = arms.drift, sc.n_bins
+        seg = (kind, t, end, blk, a, arms.drift, sc.n_bins)
         if full and k == 2:
-            st = _pulls(True, True, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+            st = _pulls(True, True, False, seg, st, lr, rec, buf, edges, noise)
         elif full:
-            st = _pulls(True, False, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+            st = _pulls(True, False, False, seg, st, lr, rec, buf, edges, noise)
+        elif kind == PLAIN and k == 2:
+            st = _pulls(False, True, True, seg, st, lr, rec, buf, edges, noise)
+        elif kind == PLAIN:
+            st = _pulls(False, False, True, seg, st, lr, rec, buf, edges, noise)
         elif k == 2:
-            st = _pulls(False, True, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+            st = _pulls(False, True, False, seg, st, lr, rec, buf, edges, noise)
         else:
-            st = _pulls(False, False, kind, t, end, blk, a, st, lr, drift, rec, buf, edges, noise, nb)
+            st = _pulls(False, False, False, seg, st, lr, rec, buf, edges, noise)
         if fit_after and end == phase_end:
             _fit(vbuf, rbuf, st[7], sc, edges, noise)
             if sc.refit != WINDOW:
