@@ -270,9 +270,11 @@ def _plot_seeds(summary: dict[str, Any]):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    variants = list(summary["variants"])
-    for ax, key in zip(axes, ("eval_mean_seconds", "final_metric"), strict=True):
+    fig, axes = plt.subplots(1, 3, figsize=(17, 4), gridspec_kw={"width_ratios": [2, 2, 1.3]})
+    _plot_improvement(axes[2], summary["variants"].get("asrn", {}).get("probability_of_improvement", {}))
+    # Variants with no finished seed yet get no column.
+    variants = [v for v, e in summary["variants"].items() if e["n_seeds"]]
+    for ax, key in zip(axes[:2], ("eval_mean_seconds", "final_metric"), strict=True):
         for i, variant in enumerate(variants):
             entry = summary["variants"][variant]
             values = [s[key] for s in entry["seeds"].values() if s["finished"] and s[key] is not None]
@@ -288,11 +290,33 @@ def _plot_seeds(summary: dict[str, Any]):
                     color="black",
                     capsize=4,
                 )
-        ax.set_xticks(range(len(variants)), variants)
+        ticks = [f"{v}\n({summary['variants'][v]['n_seeds']} seeds)" for v in variants]
+        ax.set_xticks(range(len(variants)), ticks)
+        ax.set_xlim(-0.5, len(variants) - 0.4)
         ax.set_ylabel("seconds")
         ax.set_title(f"{key} per seed; black: IQM with 95% stratified-bootstrap interval", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def _plot_improvement(ax, poi: dict[str, dict[str, float]]) -> None:
+    """``P(asrn > other)`` on ``eval_mean_seconds`` with its interval, one row per other variant."""
+    ax.axvline(0.5, color="grey", linestyle="--", linewidth=1)
+    ax.set_xlim(0.0, 1.0)
+    ax.set_title("P(asrn > variant), eval_mean_seconds, 95% interval", fontsize=9)
+    if not poi:
+        ax.text(0.5, 0.5, "no other variant finished yet", ha="center", va="center", transform=ax.transAxes)
+        ax.set_yticks([])
+        return
+    names = list(poi)
+    for i, name in enumerate(names):
+        e = poi[name]
+        ax.errorbar(
+            e["value"], i, xerr=[[e["value"] - e["low"]], [e["high"] - e["value"]]], fmt="o", color="black", capsize=4
+        )
+    ax.set_yticks(range(len(names)), names)
+    ax.set_ylim(-0.6, len(names) - 0.4)
+    ax.set_xlabel("probability of improvement")
 
 
 def print_summary(summary: dict[str, Any]) -> None:
