@@ -166,14 +166,12 @@ def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
                 if q[j] > q[greedy]:
                     greedy = j
         u, s0, s1, s2, s3 = uniform(s0, s1, s2, s3)
-        # The raw reward and v = |alpha * delta| from it (paper eq. 1).
         if two:
-            # The same arm as below (int(x) is 0 exactly when x < 1), chosen by branches: greedy
-            # rarely changes, so the branch is predicted and Q's chain from pull to pull waits on
-            # no comparison.
-            # The rule below for k = 2 (arm 1 where u * 2 / eps < 1) without its division, which
-            # would sit on the chain that Q waits on: for doubles u < eps the rounded quotient
-            # u * 2 / eps is below 1 exactly when u < eps / 2, both scalings by 2 being exact.
+            # The arm of the k-armed rule below for k = 2 (arm 1 where u * 2 / eps < 1), chosen by
+            # branches and without its division: greedy rarely changes, so the branches are
+            # predicted and Q's chain from pull to pull waits on neither. For doubles u < eps the
+            # rounded quotient u * 2 / eps is below 1 exactly when u < eps / 2 (both scalings by 2
+            # are exact), so the arm is the same.
             if u < eps:
                 arm = 1 if u < 0.5 * eps else 0
             else:
@@ -185,6 +183,7 @@ def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
         else:
             arm = k - 1 - min(int(u * k / eps), k - 1) if u < eps else greedy
             q_a, mu_a, sd_a = q[arm], mu[arm], sd[arm]
+        # The raw reward and v = |alpha * delta| from it (paper eq. 1).
         r = mu_a
         if sd_a > 0.0:
             z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
