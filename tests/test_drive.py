@@ -100,6 +100,11 @@ def test_drive_smoke_end_to_end_with_resume(tmp_path):
     assert set(summary["variants"]["asrn"]["probability_of_improvement"]) == {"normalized"}
     assert summary["matched_sigma"]["source_runs"] == ["runs/asrn_s0"] and summary["matched_sigma"]["sigma"] > 0
     assert (tmp_path / "drive.png").stat().st_size > 0 and (tmp_path / "drive-seeds.png").stat().st_size > 0
+    table = (tmp_path / "summary.md").read_text().splitlines()
+    assert [line.split(" | ")[0] for line in table[2:4]] == ["| normalized", "| asrn"]
+    poi = summary["variants"]["asrn"]["probability_of_improvement"]["normalized"]
+    assert table[2].endswith(f"| {poi['value']:.2f} [{poi['low']:.2f}, {poi['high']:.2f}] |")
+    assert f"{summary['matched_sigma']['sigma']:.4f}" in table[-1]
     assert not (tmp_path / "runs/asrn_s0/checkpoint").exists()
     assert run_seed("asrn", 0, out_dir=tmp_path, config=SMOKE, progress=False) == done  # not run again
 

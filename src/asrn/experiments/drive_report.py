@@ -38,7 +38,7 @@ _COLOURS = {
     "asrn": "tab:red",
 }
 _INT_FIELDS = ("seed", "episode", "steps", "step", "crashed")
-REPORT_FILES = ("episodes.csv", "evaluations.csv", "summary.json", "drive.png", "drive-seeds.png")
+REPORT_FILES = ("episodes.csv", "evaluations.csv", "summary.json", "summary.md", "drive.png", "drive-seeds.png")
 """The files the report writes at the top of the experiment directory."""
 
 
@@ -205,6 +205,7 @@ def write_report(out: OutputDir | str | os.PathLike[str]) -> dict[str, Any]:
     out.write_csv("evaluations.csv", [r for k in keys for r in runs[k]["evaluations"]], EVAL_FIELDS)
     summary = summarise(runs)
     out.write_json("summary.json", summary)
+    out.write_text("summary.md", markdown_table(summary))
     out.save_figure(_plot_curves(runs), "drive.png")
     out.save_figure(_plot_seeds(summary), "drive-seeds.png")
     return summary
@@ -319,6 +320,43 @@ def _plot_improvement(ax, poi: dict[str, dict[str, float]]) -> None:
     ax.set_xlabel("probability of improvement")
 
 
+def _ci(e: dict[str, float] | None, digits: int) -> str:
+    return "-" if e is None else f"{e['value']:.{digits}f} [{e['low']:.{digits}f}, {e['high']:.{digits}f}]"
+
+
+def markdown_table(summary: dict[str, Any]) -> str:
+    """The summary as a Markdown table, one row per variant (``summary.md``, the README's table)."""
+    rows = [
+        "| variant | finished seeds | greedy evaluation `eval_mean_seconds`, IQM [95% CI] | paper's metric "
+        f"`final_metric`, IQM [95% CI] | last {TAIL} episodes: mean drive (s), mean [95% CI] | crash fraction | "
+        "P(asrn > variant) [95% CI] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    poi = summary["variants"].get("asrn", {}).get("probability_of_improvement", {})
+    for variant, e in summary["variants"].items():
+        cells = [
+            variant,
+            str(e["n_seeds"]),
+            _ci(e.get("eval_mean_seconds"), 1),
+            _ci(e.get("final_metric"), 1),
+            _ci(e.get("tail_mean_seconds"), 1),
+            _ci(e.get("tail_crash_fraction"), 2),
+            _ci(poi.get(variant), 2),
+        ]
+        rows.append("| " + " | ".join(cells) + " |")
+    text = "\n".join(rows) + "\n"
+    if "detectable_difference_note" in summary:
+        note = summary["detectable_difference_note"]
+        text += f"\n{note[0].upper()}{note[1:]}.\n"
+    if "matched_sigma" in summary:
+        m = summary["matched_sigma"]
+        text += (
+            f"\nThe uniform-matched sigma these asrn runs give: {m['sigma']:.4f}, the {m['definition']} "
+            f"({len(m['source_runs'])} runs, {m['noised_rewards']:,} noised rewards).\n"
+        )
+    return text
+
+
 def print_summary(summary: dict[str, Any]) -> None:
     """One line per variant on the terminal."""
     for variant, entry in summary["variants"].items():
@@ -337,4 +375,4 @@ def print_summary(summary: dict[str, Any]) -> None:
         print(f"uniform-matched sigma from {len(m['source_runs'])} asrn run(s): {m['sigma']:.6g} (--matched-sigma)")
 
 
-__all__ = ["print_summary", "read_runs", "summarise", "write_report"]
+__all__ = ["markdown_table", "print_summary", "read_runs", "summarise", "write_report"]
