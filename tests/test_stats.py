@@ -147,3 +147,11 @@ def test_detectable_difference():
     # (1.95996 + 0.84162) * sqrt(2 / 10) = 1.2529
     assert detectable_difference(1.0, 10) == pytest.approx(1.2529, abs=1e-3)
     assert detectable_difference(2.0, 10) == pytest.approx(2 * 1.2529, abs=2e-3)
+
+
+def test_format_estimate_is_the_one_text_form_of_an_interval():
+    from asrn.stats import Estimate, format_estimate
+
+    assert format_estimate({"value": 0.5, "low": 0.25, "high": 0.875}) == "0.50 [0.25, 0.88]"
+    assert format_estimate(Estimate(128.04, 95.0, 164.0, "iqm"), 1) == "128.0 [95.0, 164.0]"
+    assert format_estimate({"value": float("nan"), "low": None, "high": 1.0}, 3) == "n/a [n/a, 1.000]"

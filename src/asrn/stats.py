@@ -6,8 +6,10 @@ seed, so a report's intervals are reproducible.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +27,17 @@ class Estimate:
 
     def to_dict(self) -> dict[str, float | str]:
         return {"value": self.value, "low": self.low, "high": self.high, "method": self.method}
+
+
+def format_estimate(e: Estimate | Mapping[str, Any], digits: int = 2) -> str:
+    """``value [low, high]`` of an estimate (or its ``to_dict``), each to ``digits`` decimals; a value
+    that is missing or not finite shows as ``n/a``. The one text form every report prints."""
+    d = e.to_dict() if isinstance(e, Estimate) else e
+
+    def one(x: Any) -> str:
+        return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+    return f"{one(d['value'])} [{one(d['low'])}, {one(d['high'])}]"
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> Estimate:

@@ -70,6 +70,8 @@ from asrn.experiments.deep import (
 
 ENV_ID = "highway-fast-v0"
 DRIVE_VARIANTS = ("none", "uniform", "uniform-matched", "normalized", "asrn")
+_DEEP_MODULES = ("torch", "stable_baselines3", "highway_env")
+"""What the drive needs of the deep extra."""
 EPISODE_FIELDS = ("variant", "seed", "episode", "steps", "seconds", "crashed", "return")
 EVAL_FIELDS = ("variant", "seed", "step", "episode", "seconds", "crashed", "return")
 LAST_EPISODES = 20
@@ -601,7 +603,7 @@ def _config_from_args(args) -> DriveConfig:
 def _main(args) -> int:
     from asrn.experiments.drive_report import REPORT_FILES, print_summary, write_report
 
-    require_deep("the drive", ("torch", "stable_baselines3", "highway_env"))
+    require_deep("the drive", _DEEP_MODULES)
     check_int("--seeds", args.seeds, minimum=1)
     seeds = [check_seed(args.seed_start + k, "--seed-start + k") for k in range(args.seeds)]
     config = _config_from_args(args)
@@ -649,7 +651,7 @@ class DriveParams(DriveConfig):
         check_variant(self.variant, self, DRIVE_VARIANTS)
         if not self.out_dir.strip():
             raise ValueError("out_dir must name a folder")
-        require_deep("the drive", ("torch", "stable_baselines3", "highway_env"))
+        require_deep("the drive", _DEEP_MODULES)
 
     def config(self) -> DriveConfig:
         values = {k: v for k, v in asdict(self).items() if k not in ("variant", "out_dir")}

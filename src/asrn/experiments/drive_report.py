@@ -321,7 +321,9 @@ def _plot_improvement(ax, poi: dict[str, dict[str, float]]) -> None:
 
 
 def _ci(e: dict[str, float] | None, digits: int) -> str:
-    return "-" if e is None else f"{e['value']:.{digits}f} [{e['low']:.{digits}f}, {e['high']:.{digits}f}]"
+    from asrn.stats import format_estimate
+
+    return "-" if e is None else format_estimate(e, digits)
 
 
 def markdown_table(summary: dict[str, Any]) -> str:
@@ -363,10 +365,9 @@ def print_summary(summary: dict[str, Any]) -> None:
         parts = [f"{variant}: {entry['n_seeds']} finished seed(s)"]
         for key in ("eval_mean_seconds", "final_metric"):
             if key in entry:
-                e = entry[key]
-                parts.append(f"{key} IQM {e['value']:.1f} s [{e['low']:.1f}, {e['high']:.1f}]")
+                parts.append(f"{key} IQM {_ci(entry[key], 1)} s")
         for other, e in entry.get("probability_of_improvement", {}).items():
-            parts.append(f"P(asrn > {other}) {e['value']:.2f} [{e['low']:.2f}, {e['high']:.2f}]")
+            parts.append(f"P(asrn > {other}) {_ci(e, 2)}")
         print("; ".join(parts))
     if "detectable_difference_note" in summary:
         print(summary["detectable_difference_note"])

@@ -543,12 +543,13 @@ def _load_finished(
             record = read_json(path, "unit")
         except ValueError:
             continue
-        if legacy and isinstance(record, dict) and "digest" not in record:
+        upgrade = legacy and isinstance(record, dict) and "digest" not in record
+        if upgrade:
             record = {**record, "spec_digest": digest}
             record["digest"] = _unit_digest(record)
-            if _unit_ok(record, unit, spec.experiment, digest):
-                _write_unit(path, record)
         if _unit_ok(record, unit, spec.experiment, digest):
+            if upgrade:
+                _write_unit(path, record)
             records[unit.uid] = record
     return records
 

@@ -28,6 +28,7 @@ from asrn.experiments.bandit.published import (
 )
 from asrn.experiments.bandit.tidy import read_csv, read_summary
 from asrn.reporting import Section, write_report
+from asrn.stats import format_estimate
 
 Row = dict[str, str]
 
@@ -63,7 +64,7 @@ def _fmt(x: float | None, digits: int = 3) -> str:
 
 
 def _interval(e: dict[str, Any]) -> str:
-    return f"{_fmt(e['value'])} [{_fmt(e['low'])}, {_fmt(e['high'])}]"
+    return format_estimate(e, 3)
 
 
 def outcome_row(outcome: Outcome, summary: dict[str, Any]) -> Row:

@@ -16,7 +16,13 @@ from typing import Any
 import numpy as np
 
 from asrn._io import OutputDir
-from asrn.stats import detectable_difference, probability_of_improvement, stratified_bootstrap_ci, wilson_interval
+from asrn.stats import (
+    detectable_difference,
+    format_estimate,
+    probability_of_improvement,
+    stratified_bootstrap_ci,
+    wilson_interval,
+)
 
 SCORE = "per seed: fraction of fresh observations on which the final greedy policy picks the interesting choice"
 SUCCESS = "final greedy policy picks the interesting choice on more than half of the fresh observations"
@@ -112,13 +118,13 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
     for variant, e in summary["variants"].items():
         s, q = e["success_fraction"], e["score_iqm"]
         line = (
-            f"  {variant:16s} successes {e['successes']}/{e['n_seeds']} = {s['value']:.2f} [{s['low']:.2f}, "
-            f"{s['high']:.2f}]  score IQM {q['value']:.2f} [{q['low']:.2f}, {q['high']:.2f}]  final |TD| boring "
+            f"  {variant:16s} successes {e['successes']}/{e['n_seeds']} = {format_estimate(s)}  "
+            f"score IQM {format_estimate(q)}  final |TD| boring "
             f"{e['td_boring_final_mean']:.3f}, interesting {e['td_interesting_final_mean']:.3f}"
         )
         lines.append(line)
     for other, p in summary["variants"].get("asrn", {}).get("probability_of_improvement", {}).items():
-        lines.append(f"  P(asrn > {other}) = {p['value']:.2f} [{p['low']:.2f}, {p['high']:.2f}]")
+        lines.append(f"  P(asrn > {other}) = {format_estimate(p)}")
     lines.append("  " + summary["detectable"]["sentence"])
     return lines
 
