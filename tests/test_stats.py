@@ -39,6 +39,17 @@ def test_wilson_matches_scipy(k, n, conf):
     assert est.high == pytest.approx(ref.high, abs=1e-12)
 
 
+@pytest.mark.parametrize("n", [1, 2, 7, 40, 50, 999, 1000, 10**6])
+def test_wilson_bounds_never_cross_the_value_at_0_and_n_of_n(n):
+    # Unclamped, 0 of 1000 gave low = 2.2e-19 > 0.0 = value (rounding of centre - half).
+    zero, full = wilson_interval(0, n), wilson_interval(n, n)
+    assert zero.value == 0.0 and zero.low == 0.0 and 0.0 < zero.high <= 1.0
+    assert full.value == 1.0 and full.high == 1.0 and 0.0 <= full.low < 1.0
+    for k in (0, 1, n // 2, n - 1, n):
+        est = wilson_interval(max(0, min(k, n)), n)
+        assert 0.0 <= est.low <= est.value <= est.high <= 1.0
+
+
 def _scipy_ci(data, statistic, seed=123):
     res = sps.bootstrap(data, statistic, n_resamples=B, method="percentile", random_state=seed, vectorized=True)
     return res.confidence_interval.low, res.confidence_interval.high

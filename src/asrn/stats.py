@@ -41,7 +41,8 @@ def format_estimate(e: Estimate | Mapping[str, Any], digits: int = 2) -> str:
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> Estimate:
-    """Wilson score interval for a binomial fraction ``successes / n``."""
+    """Wilson score interval for a binomial fraction ``successes / n``; always ``low <= value <= high``
+    (at 0 of n ``low`` is exactly 0, at n of n ``high`` is exactly 1)."""
     n = check_int("n", n, minimum=1)
     successes = check_int("successes", successes, minimum=0)
     if successes > n:
@@ -54,7 +55,11 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> Estimat
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return Estimate(p, float(max(0.0, centre - half)), float(min(1.0, centre + half)), "wilson")
+    # At 0 (or n) of n the exact bound is the value itself; rounding of centre - half can leave it a
+    # hair on the wrong side (2e-19 > 0): clamp so that low <= value <= high always holds.
+    low = min(p, max(0.0, float(centre - half)))
+    high = max(p, min(1.0, float(centre + half)))
+    return Estimate(p, low, high, "wilson")
 
 
 def bootstrap_ci(
