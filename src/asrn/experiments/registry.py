@@ -17,7 +17,8 @@ The experiments:
   two-armed bandit (figs 2 and 5), many agents per seed, with or without ASRN;
 - ``probe`` (:mod:`asrn.experiments.probe`): synthetic seeded draws that exercise a sweep's
   machinery (resume, failures, crashes, backends) in milliseconds: the one for trying sweeps out;
-- ``consultant`` and ``drive``: the deep experiments, when the ``deep`` extra is installed.
+- ``consultant`` and ``drive``: the deep experiments, when the ``deep`` extra is installed;
+- ``consultant-jax`` (:mod:`asrn.jax.experiment`): the consultant on the JAX engine (``jax`` extra).
 """
 
 from __future__ import annotations
@@ -131,6 +132,7 @@ EXPERIMENT_MODULES: dict[str, tuple[str, str | None]] = {
     "karmed": ("asrn.experiments.studies.sweep", None),
     "consultant": ("asrn.experiments.consultant", "deep"),
     "drive": ("asrn.experiments.drive", "deep"),
+    "consultant-jax": ("asrn.jax.experiment", "jax"),
 }
 """Name -> (the module that registers it, the extra it needs): every experiment of the package."""
 

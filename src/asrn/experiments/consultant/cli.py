@@ -35,6 +35,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--smoke", action="store_true", help="a seconds-long run of the same code path")
     p.add_argument("--force", action="store_true", help="discard the runs an earlier call left in --out and start over")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--engine", choices=("sb3", "jax"), default="sb3",
+                   help="sb3: one Stable-Baselines3 process per seed (default); jax: every seed of a chunk in one "
+                   "compiled program (dqn/ppo; needs asrn[jax])")  # fmt: skip
+    p.add_argument("--chunk", type=int, default=None, help="jax engine: seeds per compiled batch and file (default 50)")
+    p.add_argument("--dose-response", nargs="*", choices=("dqn", "ppo"), default=None, metavar="ALGO",
+                   help="jax engine: the dose-response study (asrn c*N_b vs uniform c*sigma_matched, c in "
+                   "0..4) for these algorithms (default: dqn ppo)")  # fmt: skip
+    p.add_argument("--compare", nargs="+", default=None, metavar="DIR",
+                   help="with --dose-response: SB3 consultant folders to cross-check none, asrn against")  # fmt: skip
     p.set_defaults(func=main)
 
 
@@ -48,6 +57,10 @@ def config_from_args(args: argparse.Namespace) -> ConsultantConfig:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.engine == "jax" or args.dose_response is not None or args.chunk is not None or args.compare:
+        from asrn.jax.experiment import main as jax_main  # lazy: importing asrn never imports jax
+
+        return jax_main(args)
     from asrn.experiments.consultant.experiment import run_consultant
     from asrn.experiments.consultant.report import summary_lines
 
