@@ -1,5 +1,6 @@
 """What the deep experiments (the consultant and the drive) share: one config base with one
-naming, the reward treatments ("variants") and how each is built, and the SB3 seed.
+naming, the reward treatments ("variants") and how each is built (its environment and its
+learner), the seeds (SB3's, a sweep unit's), a sweep unit's config, and the deep extra's check.
 
 Variants (SPEC sections 4 and 7):
 
@@ -22,7 +23,7 @@ through :class:`numpy.random.SeedSequence` (:func:`sb3_seed`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -129,6 +130,19 @@ def sb3_seed(seed: int | np.random.SeedSequence) -> int:
     return int(seed.generate_state(1)[0] & 0x7FFFFFFF)
 
 
+def user_seed(seed: int | np.random.SeedSequence) -> int:
+    """A run's integer seed: a bare seed as it is, a sweep's SeedSequence reduced to 63 bits."""
+    if isinstance(seed, np.random.SeedSequence):
+        return int(seed.generate_state(1, np.uint64)[0] >> np.uint64(1))
+    return int(seed)
+
+
+def config_part(params: Any, config_class: type) -> Any:
+    """The ``config_class`` part of a sweep unit's parameters (a subclass of it with the unit's
+    own fields added: the variant, say)."""
+    return config_class(**{name: getattr(params, name) for name in config_class.__dataclass_fields__})
+
+
 def stream_seed(seed: int, stream: int) -> int:
     """A 32-bit seed for one more stream of a run (an env wrapper, evaluation episodes)."""
     ss = np.random.SeedSequence(check_seed(seed), spawn_key=(check_int("stream", stream, minimum=0),))
@@ -151,6 +165,15 @@ def wrap_vec_env(venv: Any, variant: str, gamma: float) -> Any:
     from stable_baselines3.common.vec_env import VecNormalize
 
     return VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=gamma)
+
+
+def make_vec_env(make: Callable[[], Any], variant: str, config: DeepConfig, seed: int, gamma: float) -> Any:
+    """The one training environment of ``variant``: ``make()``'s environment with the variant's
+    wrapper (:func:`wrap_env`) in a ``DummyVecEnv``, and its vectorised wrapper
+    (:func:`wrap_vec_env`, discounting with ``gamma``) around that."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return wrap_vec_env(DummyVecEnv([lambda: wrap_env(make(), variant, config, seed)]), variant, gamma)
 
 
 def vec_normalize_state(venv: Any) -> dict[str, Any] | None:
@@ -226,7 +249,11 @@ def make_model(
     if variant == "qrdqn":
         from sb3_contrib import QRDQN
 
-        return QRDQN("MlpPolicy", env, **common)
+        from asrn.learners._sb3 import quiet_logger
+
+        model = QRDQN("MlpPolicy", env, **common)
+        model.set_logger(quiet_logger(model.verbose))  # SB3's default logger leaves a folder in $TMPDIR
+        return model
     return algo("MlpPolicy", env, asrn=asrn_config(variant, config), **common)
 
 
@@ -237,13 +264,16 @@ __all__ = [
     "asrn_config",
     "check_seed",
     "check_variant",
-    "require_deep",
+    "config_part",
     "make_model",
+    "make_vec_env",
     "matched_sigma",
     "noise_record",
+    "require_deep",
     "sb3_seed",
     "set_vec_normalize_state",
     "stream_seed",
+    "user_seed",
     "vec_normalize_state",
     "wrap_env",
     "wrap_vec_env",

@@ -109,6 +109,37 @@ def noise_generator(seed: int | None) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(_NOISE_STREAM,)))
 
 
+def quiet_logger(verbose: int) -> Any:
+    """SB3's default logger without its folder: the console table with ``verbose >= 1``, else nothing.
+
+    SB3's own default (no ``tensorboard_log``, no :meth:`set_logger`) creates ``$TMPDIR/SB3-<time>``
+    at every ``learn`` even when it writes no file there; this one touches no disk.
+    """
+    import sys
+
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    return Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose >= 1 else [])
+
+
+def check_finite_rewards(rewards: Any, step: int) -> None:
+    """Refuse a reward that is not a finite number where it arrives, naming it and the step.
+
+    ``rewards`` holds one reward per environment of the step; ``step`` is the learner's
+    ``num_timesteps`` once the step is counted. Without this an infinite or NaN reward surfaces
+    much later, deep inside torch (a loss or a distribution of NaN), far from its cause.
+    """
+    r = np.asarray(rewards)
+    if np.isfinite(r).all():
+        return
+    flat = r.ravel()
+    env = int(np.flatnonzero(~np.isfinite(flat))[0])
+    raise ValueError(
+        f"reward {float(flat[env])} from environment {env} at step {step} is not a finite number; "
+        "the learner and ASRN need finite rewards (check the environment's reward)"
+    )
+
+
 def with_asrn_signature(cls: type, parent: type, extra: Callable[..., Any]) -> type:
     """Give ``cls`` the signature of ``parent`` plus the keyword-only arguments of ``extra``.
 
@@ -150,6 +181,18 @@ class ASRNCore:
             self._asrn_state = None
         elif self.asrn_config is not None:
             self.asrn_scheme = ASRN(self.asrn_config, rng=noise_generator(self.seed))  # type: ignore[attr-defined]
+
+    def _setup_learn(self, *args: Any, **kwargs: Any):
+        # SB3 configures its default logger here, which creates a folder in $TMPDIR; give it one
+        # that writes nowhere instead (a logger the user set, or tensorboard_log, is kept as it is).
+        if self._custom_logger or self.tensorboard_log is not None:  # type: ignore[attr-defined]
+            return super()._setup_learn(*args, **kwargs)  # type: ignore[misc]
+        self._logger = quiet_logger(self.verbose)  # type: ignore[attr-defined]
+        self._custom_logger = True
+        try:
+            return super()._setup_learn(*args, **kwargs)  # type: ignore[misc]
+        finally:
+            self._custom_logger = False
 
     # -- the step ----------------------------------------------------------------------------
 
@@ -368,6 +411,7 @@ class OffPolicyASRN(ASRNCore):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        check_finite_rewards(reward, self.num_timesteps)  # type: ignore[attr-defined]
         scheme = self.asrn_scheme
         if scheme is not None and self.noise_timing == "store" and self.num_timesteps > self.learning_starts:  # type: ignore[attr-defined]
             v = self._store_time_td(buffer_action, new_obs, reward, dones, infos)

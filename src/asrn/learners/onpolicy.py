@@ -45,7 +45,7 @@ from stable_baselines3 import A2C, PPO
 from stable_baselines3.common.buffers import DictRolloutBuffer, RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 
-from asrn.learners._sb3 import ASRNCore, TDBatch, with_asrn_signature
+from asrn.learners._sb3 import ASRNCore, TDBatch, check_finite_rewards, with_asrn_signature
 from asrn.scheme import ASRNConfig
 
 
@@ -90,11 +90,19 @@ def _asrn_buffer_class(cls: type | None, observation_space: spaces.Space) -> typ
 
 
 class _RawRewardRecorder(BaseCallback):
-    """Copies each step's rewards into the rollout buffer before SB3 folds the truncation bootstrap in."""
+    """Checks each step's rewards (:func:`~asrn.learners._sb3.check_finite_rewards`) and, with ASRN
+    or ``record_td``, copies them into the rollout buffer before SB3 folds the truncation bootstrap in."""
+
+    def __init__(self, keep: bool):
+        super().__init__()
+        self.keep = keep
 
     def _on_step(self) -> bool:
-        buffer = self.locals["rollout_buffer"]
-        buffer.raw_rewards[buffer.pos] = self.locals["rewards"]
+        rewards = self.locals["rewards"]
+        check_finite_rewards(rewards, self.num_timesteps)
+        if self.keep:
+            buffer = self.locals["rollout_buffer"]
+            buffer.raw_rewards[buffer.pos] = rewards
         return True
 
 
@@ -112,12 +120,11 @@ class OnPolicyASRN(ASRNCore):
         self._asrn_setup()
 
     def _init_callback(self, callback: Any, progress_bar: bool = False) -> BaseCallback:
-        if self.asrn_scheme is None and not self.record_td:
-            return super()._init_callback(callback, progress_bar)  # type: ignore[misc]
         if callback is not None and not isinstance(callback, (list, BaseCallback)):
             callback = ConvertCallback(callback)
         user = callback if isinstance(callback, list) else ([] if callback is None else [callback])
-        return super()._init_callback([_RawRewardRecorder(), *user], progress_bar)  # type: ignore[misc]
+        recorder = _RawRewardRecorder(keep=self.asrn_scheme is not None or self.record_td)
+        return super()._init_callback([recorder, *user], progress_bar)  # type: ignore[misc]
 
     def _asrn_rollout_end(self, buffer: Any, last_values: th.Tensor, dones: np.ndarray) -> None:
         """Score the complete rollout (``v = |delta_t|``) and noise its rewards, before GAE."""

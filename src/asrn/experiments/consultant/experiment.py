@@ -59,6 +59,7 @@ def run_consultant(
     from asrn.experiments.consultant.report import write_report
 
     variants = _check_variants(config, variants)
+    _check_size(variants, seeds)
     outdir = out if isinstance(out, OutputDir) else OutputDir(out, force=True)
     # Before any run: a file in the way (one asrn did not write) is refused now, not hours later.
     outdir.claim(*OUTPUTS, *([MATCHED_FILE] if MATCHED in variants else []))
@@ -89,6 +90,18 @@ def _check_variants(config: ConsultantConfig, variants: Sequence[str]) -> list[s
         else:
             config.check_variant(v)
     return out
+
+
+def _check_size(variants: list[str], seeds: int) -> None:
+    """Refuse more runs than one sweep takes, in the consultant's own terms (it has no --max-units)."""
+    from asrn.sweep.spec import MAX_UNITS
+
+    per_sweep = max(sum(v != MATCHED for v in variants), 1)
+    if per_sweep * seeds > MAX_UNITS:
+        raise UsageError(
+            f"--seeds {seeds} x {per_sweep} variants = {per_sweep * seeds} runs, more than the {MAX_UNITS} "
+            "one call takes; run the seeds in parts (--seeds with --seed-start) into separate --out folders"
+        )
 
 
 def _params(config: ConsultantConfig) -> dict[str, Any]:

@@ -1,0 +1,17 @@
+"""The consultant's messages name only options it has."""
+
+from __future__ import annotations
+
+import pytest
+
+
+def test_too_many_seeds_is_refused_naming_the_consultants_own_options(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    from asrn.cli import main
+    from asrn.sweep.spec import MAX_UNITS
+
+    argv = ["consultant", "--smoke", "--no-progress", "--variant", "none", "asrn", "--out", str(tmp_path / "c")]
+    assert main([*argv, "--seeds", str(MAX_UNITS // 2 + 1)]) == 2
+    err = capsys.readouterr().err
+    assert "--max-units" not in err and "--seeds" in err and "--seed-start" in err and err.count("\n") == 1
+    assert not (tmp_path / "c" / "sweep").exists()  # refused before any sweep is made
