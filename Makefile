@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: reproduce test lint docs
+.PHONY: reproduce test lint docs install-test
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -21,7 +21,8 @@ $(VENV)/.dev: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -e ".[deep,ray,dev]"
 	touch $@
 
-# The API reference's builder (mkdocs with mkdocstrings); it reads the sources, imports nothing heavy.
+# The site's builder (mkdocs, Material, mkdocstrings, latex2mathml for the maths); it reads the
+# sources and imports nothing heavy.
 $(VENV)/.docs: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -e ".[docs]"
 	touch $@
@@ -32,11 +33,26 @@ reproduce: $(VENV)/.core
 lint: $(VENV)/.dev
 	$(BIN)/ruff check .
 
-# What CI runs (.ci/run): the linter, the tests, then the API reference with warnings as errors.
+# What CI runs (.ci/run): the linter, the tests, the site with warnings as errors, then the
+# package as a user gets it.
 test: lint $(VENV)/.docs
 	$(BIN)/pytest
 	$(BIN)/mkdocs build --strict
+	$(MAKE) install-test
 
-# The API reference from the docstrings, warnings as errors; the site goes to site/.
+# The user guide and the references (the CLI's generated from its parsers), warnings as errors;
+# the site goes to site/ (open site/index.html).
 docs: $(VENV)/.docs
 	$(BIN)/mkdocs build --strict
+
+# The built wheel and sdist pass `twine check`; the wheel, installed into a fresh virtual
+# environment (its dependencies from pip), imports and runs `asrn demo --smoke`.
+INSTALL_TEST := build/install-test
+install-test: $(VENV)/.dev
+	rm -rf $(INSTALL_TEST)
+	$(BIN)/python -m build --no-isolation --outdir $(INSTALL_TEST)/dist .
+	$(BIN)/twine check --strict $(INSTALL_TEST)/dist/*
+	$(BIN)/python -m venv $(INSTALL_TEST)/venv
+	$(INSTALL_TEST)/venv/bin/pip install --quiet --disable-pip-version-check $(INSTALL_TEST)/dist/*.whl
+	cd $(INSTALL_TEST) && venv/bin/python -c "import asrn; print('asrn', asrn.__version__, 'from', asrn.__file__)"
+	cd $(INSTALL_TEST) && venv/bin/asrn demo --smoke
