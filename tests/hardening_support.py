@@ -24,9 +24,9 @@ loc = [0.0, 1.0]
 def run_in_process(monkeypatch) -> None:
     """Run sweep units in this process (the backends themselves are tested in test_sweep.py)."""
 
-    def local(experiment, units, workers):
+    def local(experiment, units, workers, *workdir):
         for unit in units:
-            yield unit, runner.execute_unit(experiment, unit.params, unit.seed, unit.spawn_key)
+            yield unit, runner.execute_unit(experiment, unit.params, unit.seed, unit.spawn_key, *workdir)
 
     monkeypatch.setattr(runner, "_local", local)
 

@@ -16,7 +16,7 @@ import subprocess
 import pytest
 
 import asrn._io as aio
-from asrn._io import WRITTEN_LIST, OutputDir, UsageError, atomic_write, write_text_atomic
+from asrn._io import WRITTEN_LIST, DirLock, OutputDir, UsageError, atomic_write, write_text_atomic
 from asrn.sweep import runner
 from hardening_support import PROBE, cli, error_line, probe_sweep, run_in_process
 
@@ -323,15 +323,13 @@ def test_two_runs_writing_into_one_folder_at_once_keep_each_others_entries(tmp_p
 
 
 def test_a_sweep_leaves_no_lock_file_and_two_drivers_cannot_share_a_folder(tmp_path, monkeypatch):
-    from asrn.sweep.runner import _lock
-
     run_in_process(monkeypatch)
     out = probe_sweep(tmp_path)
     assert sorted(p.name for p in out.iterdir()) == [WRITTEN_LIST, "manifest.json", "results.csv", "units"]
-    held = _lock(OutputDir(out, force=True))
+    held = DirLock(out, command="asrn sweep probe").acquire()
     try:
         code, _, err = cli(["sweep", str(tmp_path / "sweep.toml"), "--out", str(out), "--resume", "--no-progress"])
-        assert code == 2 and "another sweep is running in" in error_line(err)
+        assert code == 2 and "is in use by asrn sweep probe" in error_line(err)
     finally:
-        held.close()
+        held.release()
     assert cli(["sweep", str(tmp_path / "sweep.toml"), "--out", str(out), "--resume", "--no-progress"])[0] == 0

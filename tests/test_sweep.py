@@ -201,15 +201,14 @@ def test_existing_dir_and_changed_spec_refused(tmp_path):
     summary = run_sweep(_spec(seeds=1), out, workers=1, resume=True, progress=False)
     assert (summary.reused, summary.ran) == (4, 0)
     # two drivers on one directory: the second is refused while the first holds it
-    from asrn._io import OutputDir
-    from asrn.sweep.runner import _lock
+    from asrn._io import DirLock
 
-    held = _lock(OutputDir(out, force=True))
+    held = DirLock(out, command="asrn sweep probe").acquire()
     try:
-        with pytest.raises(SweepDirError, match="another sweep is running"):
+        with pytest.raises(SweepDirError, match=r"is in use by asrn sweep probe"):
             run_sweep(_spec(seeds=1), out, workers=1, resume=True, progress=False)
     finally:
-        held.close()
+        held.release()
 
 
 def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_table(tmp_path):

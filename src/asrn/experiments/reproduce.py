@@ -8,7 +8,8 @@ its settings and the wall times.
 
 Outputs (SPEC section 8): the run writes only the files
 :func:`asrn.experiments.bandit.figures.planned_files` names, inside ``--out``, and records them
-in the folder's list of files asrn wrote (:class:`asrn._io.OutputDir`). A file there that asrn did
+in the folder's list of files asrn wrote (:class:`asrn._io.OutputDir`), and holds the folder's lock
+(:class:`asrn._io.DirLock`) while it runs: a second command into the same folder is refused. A file there that asrn did
 not write is never replaced, not even with ``--force``; one an earlier run wrote is replaced only
 with ``--force``. The experiments themselves live in :mod:`asrn.experiments.bandit`; this module
 is the command line only.
@@ -20,7 +21,7 @@ import argparse
 import os
 from pathlib import Path
 
-from asrn._io import OutputDir, UsageError, clean_terminal
+from asrn._io import OutputDir, UsageError, clean_terminal, locked_dir
 from asrn._validate import check_seed
 from asrn.experiments.bandit.figures import NAMES, planned_files, run_figures, write_reproduce_report
 
@@ -139,6 +140,14 @@ def _main(args: argparse.Namespace) -> int:
     figures = _figures(args.figures)
     preset, seed, published = _preset(args), _seed(args.seed), _published(args.published)
     output = OutputDir(args.out or ("results-smoke" if args.smoke else "results"), force=args.force)
+    with locked_dir(output.path, command=_command(args)):  # one command at a time writes into DIR
+        timings, md, html = _run(args, output, figures, preset, seed, published)
+    done = f"asrn reproduce: {', '.join(figures)} in {timings['total']:.1f} s -> {os.fspath(md)}, {os.fspath(html)}"
+    print(clean_terminal(done))
+    return 0
+
+
+def _run(args: argparse.Namespace, output: OutputDir, figures: list[str], preset, seed: int, published: Path | None):
     files = planned_files(figures, output.path)
     output.claim(*files)
     try:
@@ -158,9 +167,7 @@ def _main(args: argparse.Namespace) -> int:
         md, html = write_reproduce_report(output.path)
     finally:  # whatever was written, even by an interrupted run, is asrn's to replace next time
         output.record(*[f for f in files if (output.path / f).is_file()])
-    done = f"asrn reproduce: {', '.join(figures)} in {timings['total']:.1f} s -> {os.fspath(md)}, {os.fspath(html)}"
-    print(clean_terminal(done))
-    return 0
+    return timings, md, html
 
 
 def _command(args: argparse.Namespace) -> str:

@@ -48,7 +48,17 @@ from typing import Any
 import numpy as np
 
 from asrn import __version__
-from asrn._io import OutputDir, UsageError, clean_terminal, csv_text, csv_untext, read_json
+from asrn._io import (
+    LOCK_NAME,
+    DirBusyError,
+    DirLock,
+    OutputDir,
+    UsageError,
+    clean_terminal,
+    csv_text,
+    csv_untext,
+    read_json,
+)
 from asrn._validate import check_memory
 from asrn.experiments.registry import get_experiment
 from asrn.sweep import _reaper
@@ -470,7 +480,7 @@ def check_out_dir(out: str | os.PathLike[str] | None, spec: SweepSpec, resume: b
                 f"{shown} holds a sweep of a different spec, refusing to resume; changed: " + "; ".join(changes)
             )
         return True
-    if path.is_dir() and any(path.iterdir()):
+    if path.is_dir() and any(p.name != LOCK_NAME for p in path.iterdir()):
         raise SweepDirError(f"{shown} is not empty and holds no sweep; choose another --out")
     return False
 
@@ -789,12 +799,13 @@ def run_sweep(
     if backend == "ray":
         check_address(address)
     check_pool(workers, len(units), address)
-    owner = _prepare_dir(out, spec, len(units), resume)
-    lock = _lock(owner)
+    check_out_dir(out, spec, resume)  # before the folder is created
+    lock = _lock(OutputDir(out, force=True).path, spec)
     try:
+        owner = _prepare_dir(out, spec, len(units), resume)  # checked again, now under the lock
         return _run_locked(spec, owner, units, workers, backend, address, progress, start)
     finally:
-        lock.close()
+        lock.release()
 
 
 def check_run_options(workers: Any, backend: str, address: str | None) -> None:
@@ -816,32 +827,13 @@ def check_pool(workers: int | None, n_units: int, address: str | None) -> None:
         check_memory(n * WORKER_BYTES, f"a pool of {n} worker processes (--workers {workers})")
 
 
-class _Held:
-    """An open descriptor whose ``flock`` is the sweep's lock; :meth:`close` releases it."""
-
-    def __init__(self, fd: int):
-        self.fd = fd
-
-    def close(self) -> None:
-        if self.fd >= 0:
-            os.close(self.fd)
-            self.fd = -1
-
-
-def _lock(owner: OutputDir) -> _Held:
-    """Hold an exclusive lock on the sweep until the returned handle is closed (or the process
-    dies): a ``flock`` on the ``units`` folder itself, so that no lock file is left behind."""
-    fd = os.open(owner.own_tree("units"), os.O_RDONLY)
+def _lock(out: Path, spec: SweepSpec) -> DirLock:
+    """Hold the sweep directory's lock (:class:`asrn._io.DirLock`) until it is released or the
+    process dies: two drivers on one directory would write the same unit files."""
     try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX: no protection against two drivers
-        return _Held(fd)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as err:
-        os.close(fd)
-        raise SweepDirError(f"another sweep is running in {os.fspath(owner.path)!r}") from err
-    return _Held(fd)
+        return DirLock(out, command=f"asrn sweep {spec.name or spec.experiment}").acquire()
+    except DirBusyError as err:
+        raise SweepDirError(str(err)) from None
 
 
 def _run_locked(
