@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from asrn.cli import main
-from asrn.stats import bootstrap_ci, iqm_ci, median_ci, stratified_bootstrap_ci, wilson_interval
+from asrn.stats import bootstrap_ci, iqm_ci, median_ci, wilson_interval
 from asrn.sweep import read_results, run_sweep
 
 
@@ -70,12 +70,38 @@ def test_report_2d_pooled_wilson_and_stratified_iqm(tmp_path):
         mine = [r for r in rows if r["cell"] == cell]
         ref = wilson_interval(sum(r["n_right"] for r in mine), sum(r["n_agents"] for r in mine))
         assert _pick(summary, "n_right", cell, "fraction") == (ref.value, ref.low, ref.high)
-    scores = np.array([[r["q_right_mean"] for r in rows if r["cell"] == c] for c in range(4)]).T
-    ref = stratified_bootstrap_ci(scores, n_resamples=300, seed=0)
-    assert (
-        f"IQM over all cells (stratified bootstrap): {ref.value:.3f} [{ref.low:.3f}, {ref.high:.3f}]"
-        in (tmp_path / "r" / "report.md").read_text()
-    )
+    # The cells are different settings: no statistic pooled across them.
+    text = (tmp_path / "r" / "report.md").read_text()
+    assert "over all cells" not in text and "no number is pooled across them" in text
+
+
+def test_report_html_renders_markdown_and_categorical_axis_as_points(tmp_path, monkeypatch):
+    spec = {
+        "experiment": "bandit",
+        "name": "on-off",
+        "seeds": [0, 1],
+        "params": {"agents": 10, "pulls": 300, "engine": "numpy"},
+        "grid": {"asrn": [False, True]},
+    }
+    run_sweep(spec, tmp_path / "s", workers=1, progress=False)
+    assert main(["report", str(tmp_path / "s"), "--out", str(tmp_path / "r"), "--resamples", "100"]) == 0
+    page = (tmp_path / "r" / "report.html").read_text()
+    assert "`" not in page  # every code span of the Markdown is rendered
+    assert "<code>on-off</code>" in page and "<code>bandit</code>" in page
+    assert "smoke sweep" not in page
+    from matplotlib.axes import Axes
+
+    from asrn.sweep.report import plot_line, summarise
+
+    rows, types = read_results(tmp_path / "s")
+    summary = next(s for s in summarise(rows, types, ["asrn"]) if s.name == "q_right_mean")
+    calls = []
+    for name in ("plot", "fill_between", "errorbar"):
+        method = getattr(Axes, name)
+        monkeypatch.setattr(Axes, name, lambda self, *a, _n=name, _m=method, **k: calls.append(_n) or _m(self, *a, **k))
+    plot_line(summary, "asrn", tmp_path / "x.png")
+    # on/off as two points with interval bars: no band, and no line drawn between them
+    assert calls[0] == "errorbar" and "fill_between" not in calls
 
 
 def test_report_refuses_unfinished_dir(tmp_path, capsys):

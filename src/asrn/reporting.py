@@ -7,7 +7,8 @@ optional table (rows of strings keyed by column name). :func:`write_report` writ
   so that it reads well on a code host next to the result folders;
 - ``report.html``: a single file with the figures embedded (base64 data URIs) and the tables as
   HTML tables, so that it can be mailed or archived without the folders beside it. All text is
-  HTML-escaped.
+  HTML-escaped, then its inline Markdown is rendered (`code`, **bold**, *emphasis*), so that a
+  sentence reads the same in both files; a code span's content is shown literally.
 
 Numbers with their confidence intervals are written by :func:`format_estimate`, so that every
 report shows them alike. Both files are written atomically through :mod:`asrn._io`, which also
@@ -20,6 +21,7 @@ import base64
 import html
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -139,6 +141,27 @@ def _markdown(out_dir: Path, title: str, sections: list[Section]) -> str:
 # --------------------------------------------------------------------------------------------
 
 
+_CODE_SPAN = re.compile(r"`([^`]*)`")
+_STRONG = re.compile(r"\*\*(?=\S)(.+?)(?<=\S)\*\*")
+_EMPHASIS = re.compile(r"(?<![\w*])\*(?=[^\s*])(.+?)(?<=[^\s*])\*(?![\w*])")
+
+
+def _inline_html(text: str) -> str:
+    """One line of Markdown as HTML: escaped, with code spans, bold and emphasis rendered.
+
+    Code spans are cut out first, so that nothing inside one is read as Markdown or as HTML.
+    """
+    out = []
+    for i, piece in enumerate(_CODE_SPAN.split(str(text))):
+        if i % 2:
+            out.append(f"<code>{html.escape(piece)}</code>")
+        else:
+            piece = html.escape(piece)
+            piece = _STRONG.sub(r"<strong>\1</strong>", piece)
+            out.append(_EMPHASIS.sub(r"<em>\1</em>", piece))
+    return "".join(out)
+
+
 def _html_text(text: str) -> str:
     """Paragraphs split by blank lines; a paragraph whose lines all start with '- ' is a list."""
     parts = []
@@ -147,10 +170,10 @@ def _html_text(text: str) -> str:
         if not lines:
             continue
         if all(ln.startswith("- ") for ln in lines):
-            items = "".join(f"<li>{html.escape(ln[2:])}</li>" for ln in lines)
+            items = "".join(f"<li>{_inline_html(ln[2:])}</li>" for ln in lines)
             parts.append(f"<ul>{items}</ul>")
         else:
-            parts.append(f"<p>{html.escape(' '.join(lines))}</p>")
+            parts.append(f"<p>{_inline_html(' '.join(lines))}</p>")
     return "\n".join(parts)
 
 
@@ -169,9 +192,9 @@ def _html_figure(out_dir: Path, fig: Path) -> str:
 
 def _html_table(table: list[dict[str, str]]) -> str:
     cols = _columns(table)
-    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in cols)
+    head = "".join(f"<th>{_inline_html(str(c))}</th>" for c in cols)
     body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(str(row.get(c, '')))}</td>" for c in cols) + "</tr>" for row in table
+        "<tr>" + "".join(f"<td>{_inline_html(str(row.get(c, '')))}</td>" for c in cols) + "</tr>" for row in table
     )
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
@@ -180,11 +203,11 @@ def _html(out_dir: Path, title: str, sections: list[Section]) -> str:
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>",
-        f"<h1>{html.escape(title)}</h1>",
+        f"<title>{html.escape(_CODE_SPAN.sub(lambda m: m.group(1), title))}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{_inline_html(title)}</h1>",
     ]
     for section in sections:
-        parts.append(f"<section><h2>{html.escape(section.title)}</h2>")
+        parts.append(f"<section><h2>{_inline_html(section.title)}</h2>")
         if section.text.strip():
             parts.append(_html_text(section.text))
         parts += [_html_figure(out_dir, fig) for fig in section.figures]

@@ -7,12 +7,14 @@ redrawn at any time without rerunning anything. For every result column, per cel
   ``n_agents`` for the bandit) pools the counts of all seeds into one Wilson interval; a boolean
   column is a success per seed, also with a Wilson interval;
 - numbers: the mean and the median with percentile-bootstrap intervals over seeds, and the
-  interquartile mean (IQM) with its bootstrap interval;
-- over all cells together, the IQM of the pooled (seed x cell) scores with a stratified-bootstrap
-  interval in the manner of rliable (Agarwal et al., 2021), when every cell has the same seeds.
+  interquartile mean (IQM) with its bootstrap interval.
 
-Figures: a line plot with the interval as a band for a one-parameter grid, a heat map of the
-point estimates for a two-parameter grid; larger grids get the tables only.
+No statistic is pooled across cells: the cells are different settings, and a number over all of
+them would describe none. A smoke sweep (a ``smoke`` parameter set) is marked as one.
+
+Figures: for a one-parameter grid, a line with the interval as a band when the parameter is a
+number, points with interval bars when it is categorical (``asrn`` on/off, a variant's name); a
+heat map of the point estimates for a two-parameter grid; larger grids get the tables only.
 
 The report folder is an :class:`asrn._io.OutputDir`: a file asrn did not write there is never
 replaced, and an earlier report only with ``--force``. The table is checked against the manifest
@@ -32,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from asrn._io import OutputDir, UsageError
-from asrn.stats import Estimate, bootstrap_ci, iqm_ci, median_ci, stratified_bootstrap_ci, wilson_interval
+from asrn.stats import Estimate, bootstrap_ci, iqm_ci, median_ci, wilson_interval
 
 NAN_ESTIMATE = Estimate(math.nan, math.nan, math.nan, "none")
 
@@ -57,8 +59,6 @@ class MetricSummary:
     kind: str
     """``"fraction"`` or ``"number"``."""
     cells: list[CellStats]
-    overall: Estimate | None = None
-    """Stratified-bootstrap IQM over all cells (numbers only, same seeds in every cell)."""
 
     @property
     def main(self) -> str:
@@ -108,7 +108,7 @@ def summarise(
         if types[m] == "bool":
             out.append(MetricSummary(m, f"{m} (fraction of seeds)", "fraction", stats))
         else:
-            out.append(MetricSummary(m, m, "number", stats, _overall_iqm(ok, m, n_resamples, seed)))
+            out.append(MetricSummary(m, m, "number", stats))
     return out
 
 
@@ -120,26 +120,6 @@ def _number_estimates(x: np.ndarray, n_resamples: int, seed: int) -> dict[str, E
         "median": median_ci(x, n_resamples=n_resamples, seed=seed),
         "iqm": iqm_ci(x, n_resamples=n_resamples, seed=seed),
     }
-
-
-def _overall_iqm(ok: dict[int, list[dict[str, Any]]], metric: str, n_resamples: int, seed: int) -> Estimate | None:
-    # Stratified bootstrap needs a (runs, tasks) array: the same seeds in every cell.
-    per_cell = []
-    seeds = None
-    for c in sorted(ok):
-        pairs = sorted((r["seed"], r[metric]) for r in ok[c] if r[metric] is not None)
-        s = [p[0] for p in pairs]
-        if seeds is None:
-            seeds = s
-        if s != seeds or not s:
-            return None
-        per_cell.append([float(p[1]) for p in pairs])
-    if not per_cell or len(per_cell) < 2:
-        return None
-    scores = np.array(per_cell).T
-    if not np.all(np.isfinite(scores)):
-        return None
-    return stratified_bootstrap_ci(scores, n_resamples=n_resamples, seed=seed)
 
 
 # --------------------------------------------------------------------------------------------
@@ -186,10 +166,15 @@ def plot_line(summary: MetricSummary, key: str, path: Path, owner: OutputDir | N
     lo = np.array([e.low for e in est])
     hi = np.array([e.high for e in est])
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    ax.plot(xs, y, marker="o", color="C0", label=summary.main)
-    ax.fill_between(xs, lo, hi, color="C0", alpha=0.25, label="95% interval")
-    if not numeric:
+    if numeric:
+        ax.plot(xs, y, marker="o", color="C0", label=summary.main)
+        ax.fill_between(xs, lo, hi, color="C0", alpha=0.25, label="95% interval")
+    else:  # categories (on/off, names): no line between them, each its own point and interval
+        err = np.vstack([y - lo, hi - y])
+        ax.errorbar(xs, y, yerr=np.where(np.isfinite(err), err, 0.0), fmt="o", color="C0", capsize=5,
+                    label=f"{summary.main}, 95% interval")
         ax.set_xticks(xs, labels)
+        ax.set_xlim(-0.5, len(xs) - 0.5)
     ax.set_xlabel(key)
     ax.set_ylabel(summary.label)
     ax.set_title(summary.name)
@@ -348,11 +333,22 @@ def _intro_section(manifest: dict[str, Any], rows: list[dict[str, Any]], n_resam
     intro.append(f"Fixed parameters: {fixed}. Grid: {varied}.")
     intro.append(
         "Intervals are 95%. Fractions: Wilson score intervals. Numbers: percentile bootstrap over "
-        f"seeds ({n_resamples} resamples) for the mean, the median and the interquartile mean (IQM); "
-        "over all cells, the IQM of the pooled scores with a stratified bootstrap (resampling seeds "
-        "within each cell, as rliable does). Every number is in summary.csv beside this report."
+        f"seeds ({n_resamples} resamples) for the mean, the median and the interquartile mean (IQM), "
+        "per cell: the cells are different settings, so no number is pooled across them. Every "
+        "number is in summary.csv beside this report."
     )
+    if _is_smoke(spec):
+        intro.insert(
+            0,
+            "**This is a smoke sweep** (`smoke = true`): it checks that the units run; its numbers, from "
+            "runs of seconds, say nothing about the experiment.",
+        )
     return Section("Sweep", text="\n\n".join(intro))
+
+
+def _is_smoke(spec: dict[str, Any]) -> bool:
+    """Whether the sweep's fixed parameters or any of its grid values set ``smoke``."""
+    return bool(spec["params"].get("smoke")) or any(bool(v) for v in spec["grid"].get("smoke", []))
 
 
 def _metric_section(s: MetricSummary, grid: list[str], owner: OutputDir, figure: str | None):
@@ -371,8 +367,6 @@ def _metric_section(s: MetricSummary, grid: list[str], owner: OutputDir, figure:
             row[stat] = format_estimate(est)
         table.append(row)
     text = f"{s.label}, per cell over seeds."
-    if s.overall is not None:
-        text += f" IQM over all cells (stratified bootstrap): {format_estimate(s.overall)}."
     if len(grid) > 2:
         text += " Figures are drawn for grids of one or two parameters; this one has more."
     return Section(s.name, text=text, figures=figures, table=table)

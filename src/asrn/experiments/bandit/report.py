@@ -3,7 +3,9 @@
 One section per figure folder found: what the figure shows, its parameters, its images and a
 table whose rows come from the figure's :class:`FigureReport`. A published outcome that is a
 count out of a small sample is compared through its own Wilson interval: consistent means the
-two 95% intervals overlap. The page itself is written by :func:`asrn.reporting.write_report`.
+two 95% intervals overlap. Every "no" says why, and a report of a ``--smoke`` run says first that
+its numbers, from a handful of agents and pulls, cannot be compared with the paper's. The page
+itself is written by :func:`asrn.reporting.write_report`.
 """
 
 from __future__ import annotations
@@ -75,13 +77,19 @@ def outcome_row(outcome: Outcome, summary: dict[str, Any]) -> Row:
     else:
         measured = _interval(est)
         lo, hi = outcome.accepted if outcome.accepted else (-math.inf, math.inf)
-        verdict = "yes" if est["low"] <= hi and est["high"] >= lo else "no"
+        verdict = "yes" if est["low"] <= hi and est["high"] >= lo else _no_outside(est, lo, hi)
     return {
         "quantity": outcome.quantity,
         "published": outcome.published,
         "measured [95% CI]": measured,
         "consistent": verdict,
     }
+
+
+def _no_outside(est: dict[str, Any], lo: float, hi: float) -> str:
+    """A "no" with its reason: where the measured interval lies against the published range."""
+    side = "above" if est["low"] > hi else "below"
+    return f"no: the measured interval lies {side} the published range [{_fmt(lo)}, {_fmt(hi)}]"
 
 
 def outcome_rows(name: str, data: ReportInput) -> list[Row]:
@@ -97,7 +105,12 @@ def fig4_rows(name: str, data: ReportInput) -> list[Row]:
     """The trap pulls of the agent shown, the qualitative pattern, and how often agents show it."""
     summary = data.summaries[name]
     entries, exits = summary["trap_entries"], summary["trap_exits"]
-    pattern = "yes" if bool(entries) and any(x > entries[0] for x in exits) else "no"
+    if not entries:
+        pattern = "no: the agent shown never enters the trap"
+    elif not any(x > entries[0] for x in exits):
+        pattern = "no: the agent shown never leaves the trap after entering it"
+    else:
+        pattern = "yes"
     agent = summary.get("agent", 0)
     rows = [
         _row(
@@ -108,7 +121,7 @@ def fig4_rows(name: str, data: ReportInput) -> list[Row]:
         _row(
             "pulls where it leaves it (complementary error)", str(FIG4_EXIT_PULL), ", ".join(map(str, exits)) or "none"
         ),
-        _row("enters the trap early, leaves it later", "yes", pattern, pattern),
+        _row("enters the trap early, leaves it later", "yes", pattern.split(":")[0], pattern),
     ]
     n = summary.get("candidates", 1)
     for key, label in (
@@ -146,11 +159,14 @@ def _border_moves_row(summary: dict[str, Any]) -> Row:
     border = _border_rows(summary, None)
     # A row whose border lies beyond the grid counts as further right than any inside it.
     values = [math.inf if b is None else b for b in (summary["border_sigma_right"][i] for i in _border_picks(summary))]
-    moving = (
-        "yes" if all(b >= a for a, b in zip(values, values[1:], strict=False)) and math.isfinite(values[0]) else "no"
-    )
     path = ", ".join(f"{r['sigma_left']} -> {r['border sigma_right, no ASRN']}" for r in border)
-    return _row(f"border moves right as sigma_left grows: {path}", "yes", moving, moving)
+    if not math.isfinite(values[0]):
+        moving = "no: at the smallest sigma_left the border already lies beyond the grid"
+    elif not all(b >= a for a, b in zip(values, values[1:], strict=False)):
+        moving = "no: the border moves left somewhere along sigma_left"
+    else:
+        moving = "yes"
+    return _row(f"border moves right as sigma_left grows: {path}", "yes", moving.split(":")[0], moving)
 
 
 def _border_difference(pub: np.ndarray, ours: np.ndarray, sr: np.ndarray, agents: int, rng) -> np.ndarray:
@@ -193,7 +209,7 @@ def published_fig5_rows(fig_dir: Path, summary: dict[str, Any], png: Path) -> li
                 f"border sigma_right at sigma_left = {sl[i]:g} (published read from {png.name})",
                 f"{b_pub:.2f}",
                 f"{b_ours:.2f} (published - measured {b_pub - b_ours:+.2f}, 95% interval [{lo:+.2f}, {hi:+.2f}])",
-                "yes" if lo <= 0.0 <= hi else "no",
+                "yes" if lo <= 0.0 <= hi else "no: the interval of the difference excludes 0",
             )
         )
     return rows
@@ -235,6 +251,15 @@ def _params(summary: dict[str, Any]) -> str:
     return "; ".join(parts) + "."
 
 
+SMOKE_NOTE = (
+    "**This is a smoke run** (`--smoke`: 4 agents, 200 pulls, a 3 x 3 grid). It checks that every figure's "
+    "code runs; its numbers mean nothing: the trap needs thousands of pulls to close and 4 agents give "
+    "intervals almost as wide as [0, 1], so its yes and no below are not a comparison with the paper. "
+    "Run `asrn reproduce all` for that."
+)
+"""The first section of a report of ``asrn reproduce --smoke``."""
+
+
 def _run_section(meta: dict[str, Any]) -> Section:
     lines = [f"- {k}: {v:.1f} s" for k, v in meta.get("wall_time_s", {}).items()]
     text = (
@@ -260,5 +285,7 @@ def write_figures_report(out: Path, figures: Sequence[tuple[str, FigureReport]])
     meta = read_json(out / "reproduce.json") if (out / "reproduce.json").is_file() else {}
     data = ReportInput(out=out, summaries=summaries, meta=meta)
     sections = [_run_section(meta)] if meta else []
+    if "--smoke" in str(meta.get("command", "")).split():
+        sections.insert(0, Section("Smoke run", text=SMOKE_NOTE))
     sections += [_figure_section(name, spec, data) for name, spec in figures if name in summaries]
     return write_report(out, "Bandit figures of the paper, reproduced", sections)

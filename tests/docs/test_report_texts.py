@@ -1,0 +1,38 @@
+"""What the reports tell a reader: a "no" says why, a smoke run says it is one, the HTML renders
+the Markdown it shares with report.md."""
+
+from __future__ import annotations
+
+from asrn.cli import main
+from asrn.experiments.bandit.published import Outcome
+from asrn.experiments.bandit.report import outcome_row
+from asrn.reporting import Section, write_report
+
+
+def test_a_no_says_why():
+    outcome = Outcome("fraction", "about 0.8", (0.7, 0.9), lambda s: s["x"])
+    low = outcome_row(outcome, {"x": {"value": 0.2, "low": 0.1, "high": 0.3}})
+    high = outcome_row(outcome, {"x": {"value": 0.99, "low": 0.95, "high": 1.0}})
+    fine = outcome_row(outcome, {"x": {"value": 0.8, "low": 0.75, "high": 0.85}})
+    assert low["consistent"].startswith("no: ") and "below the published range [0.700, 0.900]" in low["consistent"]
+    assert "above" in high["consistent"]
+    assert fine["consistent"] == "yes"
+
+
+def test_smoke_report_says_it_is_smoke_and_renders_markdown(tmp_path, capsys):
+    assert main(["reproduce", "fig2", "--smoke", "--out", str(tmp_path / "r")]) == 0
+    capsys.readouterr()
+    md = (tmp_path / "r" / "report.md").read_text()
+    html = (tmp_path / "r" / "report.html").read_text()
+    assert "## Smoke run" in md and "This is a smoke run" in md
+    assert "<strong>This is a smoke run</strong>" in html and "<code>--smoke</code>" in html
+    assert "`" not in html
+
+
+def test_html_report_renders_inline_markdown_and_keeps_code_literal(tmp_path):
+    sections = [Section("A `name`", text="**bold**, *em*, `<b>*not em*</b>`, 2 * 3 * 4", table=[{"k": "`v|w`"}])]
+    _, html_path = write_report(tmp_path, "T `x`", sections)
+    page = html_path.read_text()
+    assert "<h1>T <code>x</code></h1>" in page and "<title>T x</title>" in page
+    assert "<strong>bold</strong>, <em>em</em>, <code>&lt;b&gt;*not em*&lt;/b&gt;</code>, 2 * 3 * 4" in page
+    assert "<td><code>v|w</code></td>" in page and "`" not in page
