@@ -263,7 +263,7 @@ SMOKE_NOTE = (
 def _run_section(meta: dict[str, Any]) -> Section:
     lines = [f"- {k}: {v:.1f} s" for k, v in meta.get("wall_time_s", {}).items()]
     text = (
-        f"Command: {meta.get('command') or 'asrn reproduce'} (seed {meta.get('seed')}, "
+        f"Command: `{meta.get('command') or 'asrn reproduce'}` (seed {meta.get('seed')}, "
         f"{meta.get('threads')} thread(s)).\n\n" + "\n".join(lines)
     )
     return Section("Run", text=text)
