@@ -251,7 +251,7 @@ def test_a_replay_file_carrying_a_pickle_is_refused(tmp_path):
 )
 def test_checkpoint_names_from_state_must_be_plain_names_inside_the_run(tmp_path, name):
     pytest.importorskip("stable_baselines3")
-    from asrn.experiments.drive import _checkpoint_file
+    from asrn.experiments.drive.checkpoint import checkpoint_file as _checkpoint_file
 
     with pytest.raises(ValueError, match="unexpected model file"):
         _checkpoint_file(tmp_path, name, "model")
@@ -260,7 +260,7 @@ def test_checkpoint_names_from_state_must_be_plain_names_inside_the_run(tmp_path
 @pytest.mark.deep
 def test_a_linked_checkpoint_file_is_refused(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from asrn.experiments.drive import _checkpoint_file
+    from asrn.experiments.drive.checkpoint import checkpoint_file as _checkpoint_file
 
     (tmp_path / "elsewhere.zip").write_bytes(b"PK")
     (tmp_path / "model-000000001.zip").symlink_to(tmp_path / "elsewhere.zip")

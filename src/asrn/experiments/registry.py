@@ -47,6 +47,9 @@ class Experiment:
     success_metrics: tuple[tuple[str, str], ...] = ()
     """Pairs ``(count, trials)`` of result columns that hold a count of successes out of a number
     of trials (agents that prefer right, out of agents): reports pool them into Wilson intervals."""
+    workdir: bool = False
+    """Whether ``run`` takes a third argument, ``workdir``: the sweep's directory (on the machine
+    that runs the unit), the only place where the unit may keep files of its own (checkpoints)."""
 
     def param_types(self) -> dict[str, type]:
         """Field name -> scalar type, in declaration order."""

@@ -102,10 +102,13 @@ class SweepSummary:
 # --------------------------------------------------------------------------------------------
 
 
-def execute_unit(experiment: str, params: dict[str, Any], seed: int, spawn_key: tuple[int, ...]) -> dict[str, Any]:
+def execute_unit(
+    experiment: str, params: dict[str, Any], seed: int, spawn_key: tuple[int, ...], workdir: str | None = None
+) -> dict[str, Any]:
     """Run one unit and return its record; an exception becomes a ``failed`` record.
 
-    Runs in a worker process: arguments and result are plain data.
+    Runs in a worker process: arguments and result are plain data. ``workdir`` is the sweep's
+    directory, handed to an experiment that keeps files of its own (``Experiment.workdir``).
     """
     start = time.perf_counter()
     _one_thread_per_unit()
@@ -113,7 +116,8 @@ def execute_unit(experiment: str, params: dict[str, Any], seed: int, spawn_key: 
         exp = get_experiment(experiment)
         # The bare int under seeding="common", so that a unit equals a direct call with its seed.
         seed_arg = np.random.SeedSequence(seed, spawn_key=spawn_key) if spawn_key else seed
-        result = _check_result(exp.run(exp.make_params(params), seed_arg), params)
+        extra = (workdir,) if exp.workdir else ()
+        result = _check_result(exp.run(exp.make_params(params), seed_arg, *extra), params)
         record = {"status": "ok", "result": result, "error": "", "traceback": ""}
     except Exception as err:  # a unit's failure is data, the sweep goes on
         record = {"status": "failed", "result": {}, "error": _one_line(err), "traceback": traceback.format_exc()}
@@ -194,7 +198,9 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _local(experiment: str, units: list[Unit], workers: int) -> Iterator[tuple[Unit, dict[str, Any]]]:
+def _local(
+    experiment: str, units: list[Unit], workers: int, workdir: str | None = None
+) -> Iterator[tuple[Unit, dict[str, Any]]]:
     """Units on a process pool; a worker that dies takes down only the unit it ran.
 
     When a worker dies (killed, out of memory, a crash in native code) the pool breaks and which
@@ -218,7 +224,9 @@ def _local(experiment: str, units: list[Unit], workers: int) -> Iterator[tuple[U
         )
         finished = False
         try:
-            futures = {pool.submit(execute_unit, experiment, u.params, u.seed, u.spawn_key): u for u in remaining}
+            futures = {
+                pool.submit(execute_unit, experiment, u.params, u.seed, u.spawn_key, workdir): u for u in remaining
+            }
             for fut in as_completed(futures):
                 try:
                     record = fut.result()
@@ -259,7 +267,7 @@ def _close_pool(pool: Any, wait: bool) -> None:
 
 
 def _ray(
-    experiment: str, units: list[Unit], workers: int, address: str | None
+    experiment: str, units: list[Unit], workers: int, address: str | None, workdir: str | None = None
 ) -> Iterator[tuple[Unit, dict[str, Any]]]:
     try:
         import ray
@@ -276,7 +284,7 @@ def _ray(
         started = True
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(execute_unit)
-        pending = {task.remote(experiment, u.params, u.seed, u.spawn_key): u for u in units}
+        pending = {task.remote(experiment, u.params, u.seed, u.spawn_key, workdir): u for u in units}
         while pending:
             # Take every result that is ready (at least one), not one per call: with thousands of
             # small units a call per unit would dominate.
@@ -888,10 +896,11 @@ def _run_units(
     progress: bool,
 ) -> None:
     """Run ``todo``, writing each unit's file the moment its result arrives."""
+    workdir = os.path.abspath(units_dir.parent)  # the sweep's directory: a unit writes only inside it
     if backend == "local":
-        runner = _local(spec.experiment, todo, min(workers, len(todo)))
+        runner = _local(spec.experiment, todo, min(workers, len(todo)), workdir)
     else:
-        runner = _ray(spec.experiment, todo, workers, address)
+        runner = _ray(spec.experiment, todo, workers, address, workdir)
     bar = _progress(len(units), n_reused, progress, spec)
     failed = 0
     digest = spec.digest()  # once: a spec with long grid axes takes a while to hash

@@ -15,10 +15,14 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 from asrn._validate import check_choice, check_int, check_real
-from asrn.experiments.deep import DeepConfig, check_variant
+from asrn.experiments.deep import DeepConfig, check_variant, config_part
 
 _OFF_POLICY_CONTROLS = ("none", "uniform", "uniform-matched", "normalized", "asrn")
+CHOICES = ("boring", "interesting")
+"""The deep bandit's two choices, in the order of every per-choice table."""
 
 
 @dataclass(frozen=True)
@@ -189,6 +193,22 @@ class ConsultantConfig(DeepConfig):
         return check_variant(variant, self, self.algorithm.variants)
 
 
+def curve_columns(points: int) -> list[str]:
+    """Result columns of the TD-loss curves: ``td_boring_00 ..``, then ``td_interesting_00 ..``."""
+    width = len(str(points - 1))
+    return [f"td_{c}_{k:0{width}d}" for c in CHOICES for k in range(points)]
+
+
+def interesting_choices(actions: np.ndarray, continuous: bool) -> np.ndarray:
+    """Boolean per action: the interesting choice (action 1; a continuous action >= 0)."""
+    from asrn.envs.deep_bandit import BOUNDARY, INTERESTING
+
+    a = np.asarray(actions)
+    if continuous:
+        return a.reshape(len(a), -1)[:, 0] >= BOUNDARY
+    return a.reshape(-1).astype(np.int64) == INTERESTING
+
+
 @dataclass(frozen=True)
 class ConsultantParams(ConsultantConfig):
     """A sweep unit of the consultant experiment: a run's settings plus its variant."""
@@ -202,8 +222,17 @@ class ConsultantParams(ConsultantConfig):
         self.check_variant(self.variant)
 
     def config(self) -> ConsultantConfig:
-        values = {k: getattr(self, k) for k in ConsultantConfig.__dataclass_fields__}
-        return ConsultantConfig(**values)
+        return config_part(self, ConsultantConfig)
 
 
-__all__ = ["ALGORITHMS", "ALGO_NAMES", "SMOKE_STEPS", "Algorithm", "ConsultantConfig", "ConsultantParams"]
+__all__ = [
+    "ALGORITHMS",
+    "ALGO_NAMES",
+    "CHOICES",
+    "SMOKE_STEPS",
+    "Algorithm",
+    "ConsultantConfig",
+    "ConsultantParams",
+    "curve_columns",
+    "interesting_choices",
+]

@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from asrn._io import OutputDir, UsageError, read_json
-from asrn.experiments.consultant.config import ConsultantConfig
-from asrn.experiments.consultant.run import CHOICES, curve_columns
+from asrn.experiments.consultant.config import CHOICES, ConsultantConfig, curve_columns
+from asrn.experiments.consultant.report import load_runs, write_report
 from asrn.experiments.deep import matched_sigma
 
 SWEEP_DIR = "sweep"
@@ -56,8 +56,6 @@ def run_consultant(
     ``config`` is every run's settings (``matched_sigma`` is measured here). With ``force`` the
     sweeps an earlier call left in ``out`` are discarded and run anew. Returns the summary.
     """
-    from asrn.experiments.consultant.report import write_report
-
     variants = _check_variants(config, variants)
     _check_size(variants, seeds)
     outdir = out if isinstance(out, OutputDir) else OutputDir(out, force=True)
@@ -225,19 +223,6 @@ def _unit_seconds(path: Path) -> float:
             except (ValueError, AttributeError, TypeError):
                 continue
     return total
-
-
-def load_runs(path: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[str, str]], dict[str, np.ndarray]]:
-    """``run.json``, the rows of ``seeds.csv`` (as text) and ``curves.npz`` of a consultant folder."""
-    import csv
-
-    path = Path(path)
-    run = read_json(path / "run.json", "consultant run file")
-    with open(path / "seeds.csv", newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
-    with np.load(path / "curves.npz") as data:
-        curves = {k: data[k] for k in data.files}
-    return run, rows, curves
 
 
 __all__ = ["MATCHED_FILE", "load_runs", "run_consultant"]

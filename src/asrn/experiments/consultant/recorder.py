@@ -9,7 +9,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
-from asrn.experiments.consultant.run import interesting_choices
+from asrn.experiments.consultant.config import interesting_choices
 
 
 class TDCurveRecorder(BaseCallback):

@@ -10,12 +10,15 @@ difference this many seeds could detect.
 
 from __future__ import annotations
 
+import csv
 import math
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from asrn._io import OutputDir
+from asrn._io import OutputDir, read_json
 from asrn.stats import (
     detectable_difference,
     format_estimate,
@@ -98,9 +101,19 @@ def summarise(run: dict[str, Any], rows: list[dict[str, str]]) -> dict[str, Any]
     }
 
 
+def load_runs(path: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[str, str]], dict[str, np.ndarray]]:
+    """``run.json``, the rows of ``seeds.csv`` (as text) and ``curves.npz`` of a consultant folder."""
+    path = Path(path)
+    run = read_json(path / "run.json", "consultant run file")
+    with open(path / "seeds.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    with np.load(path / "curves.npz") as data:
+        curves = {k: data[k] for k in data.files}
+    return run, rows, curves
+
+
 def write_report(outdir: OutputDir) -> dict[str, Any]:
     """Write ``summary.json``, ``consultant.png`` and ``consultant-seeds.png`` from the saved files."""
-    from asrn.experiments.consultant.experiment import load_runs
     from asrn.experiments.consultant.plot import plot_curves, plot_seeds
 
     run, rows, curves = load_runs(outdir.path)
@@ -129,4 +142,4 @@ def summary_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
-__all__ = ["summarise", "summary_lines", "write_report"]
+__all__ = ["load_runs", "summarise", "summary_lines", "write_report"]

@@ -16,49 +16,20 @@ from typing import Any
 
 import numpy as np
 
-from asrn.experiments.consultant.config import ConsultantConfig
-from asrn.experiments.deep import make_model, noise_record, stream_seed, wrap_env, wrap_vec_env
+from asrn.experiments.consultant.config import CHOICES, ConsultantConfig, curve_columns, interesting_choices
+from asrn.experiments.deep import make_model, noise_record, stream_seed, user_seed
+from asrn.experiments.deep import make_vec_env as _one_env
 
 _EVAL_STREAM = 0xE7A1
 _PROBE_STREAM = 0x9D0B
-CHOICES = ("boring", "interesting")
-
-
-def curve_columns(points: int) -> list[str]:
-    """Result columns of the TD-loss curves: ``td_boring_00 ..``, then ``td_interesting_00 ..``."""
-    width = len(str(points - 1))
-    return [f"td_{c}_{k:0{width}d}" for c in CHOICES for k in range(points)]
-
-
-def user_seed(seed: int | np.random.SeedSequence) -> int:
-    """The run's integer seed: a bare seed as it is, a sweep's SeedSequence reduced to 63 bits."""
-    if isinstance(seed, np.random.SeedSequence):
-        return int(seed.generate_state(1, np.uint64)[0] >> np.uint64(1))
-    return int(seed)
-
-
-def interesting_choices(actions: np.ndarray, continuous: bool) -> np.ndarray:
-    """Boolean per action: the interesting choice (action 1; a continuous action >= 0)."""
-    from asrn.envs.deep_bandit import BOUNDARY, INTERESTING
-
-    a = np.asarray(actions)
-    if continuous:
-        return a.reshape(len(a), -1)[:, 0] >= BOUNDARY
-    return a.reshape(-1).astype(np.int64) == INTERESTING
 
 
 def make_vec_env(config: ConsultantConfig, variant: str, seed: int) -> Any:
     """The training env of ``variant``: the deep bandit (discrete or continuous), one copy."""
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     from asrn.envs.deep_bandit import ContinuousDeepBanditEnv, DeepBanditEnv
 
     env_cls = ContinuousDeepBanditEnv if config.algorithm.env == "continuous" else DeepBanditEnv
-
-    def make() -> Any:
-        return wrap_env(env_cls(**config.env_kwargs()), variant, config, seed)
-
-    return wrap_vec_env(DummyVecEnv([make]), variant, config.gamma)
+    return _one_env(lambda: env_cls(**config.env_kwargs()), variant, config, seed, config.gamma)
 
 
 def build_model(config: ConsultantConfig, variant: str, seed: int) -> Any:
