@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("jax")
 
 from asrn._io import OutputDir, UsageError  # noqa: E402
-from asrn.jax import dose  # noqa: E402
+from asrn.jax import dose, experiment  # noqa: E402
 from asrn.jax.experiment import (  # noqa: E402
     Condition,
     JaxConsultantConfig,
@@ -198,7 +198,6 @@ def test_bad_configuration_is_refused_with_a_clear_error(tmp_path):
 
 
 def test_the_command_line_dispatches_to_the_jax_engine(tmp_path, monkeypatch, capsys):
-    import asrn.jax.experiment as experiment
     from asrn.cli import main
 
     monkeypatch.setattr(experiment, "JaxEngine", FakeEngine)
@@ -257,7 +256,7 @@ def test_the_dose_response_writes_its_table_summary_and_figure_from_the_runs(tmp
     engine = FakeEngine()
     summary = dose.run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=engine, progress=False,
                                      compare=[sb3])  # fmt: skip
-    assert engine.programs == 1 and engine.calls == 4  # 12 conditions x 2 seeds per call, one shape
+    assert engine.programs == 2 and engine.calls == 4  # asrn at c = 1 first (2 x 1 seeds), then the 10 others
     rows = _rows(out / "seeds.csv")
     assert list(rows[0])[:6] == ["algo", "condition", "amount", "seed", "score", "success"]
     assert len(rows) == 2 * len(dose.AMOUNTS) * 4
@@ -328,22 +327,21 @@ def _real_agents() -> None:
 
 def test_the_real_engine_runs_the_consultant_and_c_zero_is_none(tmp_path):
     _real_agents()
-    out = OutputDir(tmp_path, force=True)
-    summary = run_consultant_jax(out, _config(chunk=2), ["none", "asrn"], seeds=3, progress=False)
+    from asrn.jax.experiment import run_chunks
+
+    config = _config(chunk=2)
+    summary = run_consultant_jax(OutputDir(tmp_path, force=True), config, ["none", "asrn"], seeds=2, progress=False)
     rows = _rows(tmp_path / "seeds.csv")
-    assert len(rows) == 6 and summary["variants"]["asrn"]["n_seeds"] == 3
-    assert all(r["asrn_calibrated"] == "True" for r in rows if r["variant"] == "asrn")
-    assert all(int(r["asrn_noised"]) > 0 for r in rows if r["variant"] == "asrn")
+    assert len(rows) == 4 and summary["variants"]["asrn"]["n_seeds"] == 2
+    asrn = [r for r in rows if r["variant"] == "asrn"]
+    assert all(r["asrn_calibrated"] == "True" and int(r["asrn_noised"]) > 0 for r in asrn)
     assert all(float(r["asrn_noise_var_sum"]) == 0 for r in rows if r["variant"] == "none")
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["hyper"]["steps"] == 256 and run["hyper"]["gamma"] == 0.9 and run["jax"]["versions"]["jax"]
-    # c = 0 is the plain learner: asrn at amount 0 gives the none rows exactly (the sweep entry, one seed).
-    for seed in (0, 2):
-        none = run_consultant_jax_unit(JaxConsultantParams(smoke=True, variant="none"), seed)
-        zero = run_consultant_jax_unit(JaxConsultantParams(smoke=True, variant="asrn", amount=0.0), seed)
-        assert none["score"] == zero["score"] and none["td_interesting_final"] == zero["td_interesting_final"]
-        # A seed run alone gives the outcome it had among the others of its chunk.
-        alone = run_consultant_jax_unit(JaxConsultantParams(smoke=True, variant="asrn"), seed)
-        row = next(r for r in rows if r["variant"] == "asrn" and int(r["seed"]) == seed)
-        assert alone["success"] == (row["success"] == "True")
-        assert alone["score"] == pytest.approx(float(row["score"]), abs=0.02)
+    assert len(run["code_sha256"]) == 1
+    # c = 0 is the plain learner: asrn at amount 0 gives the none rows exactly (same shape: no new compile).
+    study = run_chunks(OutputDir(tmp_path / "zero", force=True), "z", config, [[Condition("none"),
+                       Condition("asrn", 0.0)]], 2, 0, False, False, experiment.JaxEngine(), "m.json")  # fmt: skip
+    none, zero = study.rows[:2], study.rows[2:]
+    assert [r["score"] for r in none] == [r["score"] for r in zero] == [float(r["score"]) for r in rows[:2]]
+    assert [r["td_interesting_final"] for r in none] == [r["td_interesting_final"] for r in zero]

@@ -10,7 +10,8 @@ allocation:
   added at ``c = 1``, pooled over that algorithm's every seed (SPEC 7; recorded with its source in
   ``DIR/<algo>/matched_sigma.json``).
 
-At ``c = 0`` both are the plain learner (``none``). Every (condition, amount) runs the same seeds
+At ``c = 0`` both are the plain learner (``none``, noise numbers (0, 0, 0)): one run per seed,
+reported under both conditions. Every (condition, amount) runs the same seeds
 (common random numbers: a seed's runs share their environment and agent draws until the noise
 starts), so the asrn - uniform differences are paired over seeds.
 
@@ -27,8 +28,9 @@ starts), so the asrn - uniform differences are paired over seeds.
     DIR/dose-response.png  success and score IQM against c, one column per algo
 
 With ``--compare SB3_DIR ...`` it also writes ``cross-check.md`` / ``cross-check.json``: the JAX
-engine's ``none`` (c = 0) and ``asrn`` (c = 1) against the SB3 engine's committed runs of the same
-settings, success fractions with Wilson intervals and their difference (Newcombe's interval).
+engine's ``none`` (c = 0), ``asrn`` (c = 1) and ``uniform-matched`` (uniform, c = 1) against the
+SB3 engine's committed runs of the same settings: success fractions with Wilson intervals and
+their difference with Newcombe's interval.
 """
 
 from __future__ import annotations
@@ -77,6 +79,8 @@ COLUMNS = (
 )
 OUTPUTS = ("seeds.csv", "run.json", "summary.json", "summary.md", "dose-response.png")
 CROSS_OUTPUTS = ("cross-check.md", "cross-check.json")
+CROSS_VARIANTS = (("none", "asrn", 0.0), ("asrn", "asrn", 1.0), ("uniform-matched", "uniform", 1.0))
+"""The SB3 engine's variants and the study's (condition, amount) that is the same treatment."""
 SUCCESS = "the final greedy policy picks the interesting choice on more than half of 1000 fresh observations"
 N_RESAMPLES = 10000
 
@@ -114,20 +118,20 @@ def run_dose_response(
     record["seeds"] = {"start": seed_start, "count": seeds}
     for algo in algos:
         config = JaxConsultantConfig(algo=algo, smoke=smoke, chunk=chunk, steps=steps)
-        phases = [[Condition("asrn", c) for c in amounts], [Condition(MATCHED, c) for c in amounts]]
+        phases = dose_phases(amounts)
         describe = engine.describe(config)
         study = run_chunks(
             outdir, algo, config, phases, seeds, seed_start, force, progress, engine, f"{algo}/matched_sigma.json",
             describe=describe, label=f"dose-response {algo}",
         )  # fmt: skip
-        for r in study.rows:
-            rows.append({**r, "algo": algo, "condition": "asrn" if r["variant"] == "asrn" else "uniform"})
+        rows += dose_rows(study.rows, algo, amounts)
         record["algos"][algo] = {
             "config": asdict(config),
             "engine": describe,
             "matched_sigma": study.matched,
             "seconds": study.seconds,
             "first_chunk_seconds": study.first_chunk_seconds,
+            "code_sha256": study.code_sha256,
         }
     outdir.write_csv("seeds.csv", rows, COLUMNS)
     outdir.write_json("run.json", record)
@@ -142,6 +146,30 @@ def run_dose_response(
         outdir.write_text("cross-check.md", cross_markdown(cross))
         summary["cross_check"] = cross
     return summary
+
+
+def dose_phases(amounts: Sequence[float]) -> list[list[Condition]]:
+    """Phase 0: asrn at c = 1 alone (sigma_matched comes from it); phase 1: every other run, so that
+    a study stopped early has every condition at the same seeds. At c = 0 asrn and uniform are the
+    same numbers (0, 0, 0), the plain learner: one run, ``none``, reported under both."""
+    rest = [Condition("none")] if 0.0 in amounts else []
+    rest += [Condition("asrn", c) for c in amounts if c not in (0.0, 1.0)]
+    rest += [Condition(MATCHED, c) for c in amounts if c != 0.0]
+    return [[Condition("asrn", 1.0)], rest]
+
+
+def dose_rows(rows: list[dict[str, Any]], algo: str, amounts: Sequence[float]) -> list[dict[str, Any]]:
+    """The study's rows, in (condition, amount, seed) order: a ``none`` run gives the c = 0 row of both."""
+    out = []
+    for cond in CONDITIONS:
+        for c in amounts:
+            if c == 0.0:
+                mine = [r for r in rows if r["variant"] == "none"]
+            else:
+                variant = "asrn" if cond == "asrn" else MATCHED
+                mine = [r for r in rows if r["variant"] == variant and float(r["amount"]) == c]
+            out += [{**r, "algo": algo, "condition": cond, "amount": c} for r in sorted(mine, key=lambda r: r["seed"])]
+    return out
 
 
 def read_table(path: str | os.PathLike[str]) -> list[dict[str, str]]:
@@ -358,8 +386,9 @@ def newcombe_difference(k1: int, n1: int, k2: int, n2: int) -> dict[str, Any]:
 
 
 def cross_check(table: list[dict[str, str]], sb3: list[dict[str, Any]]) -> dict[str, Any]:
-    """JAX none (c = 0) and asrn (c = 1) against the SB3 engine's none and asrn, per algorithm; the
-    SB3 rows of several folders are pooled by (variant, seed), a seed counted once."""
+    """JAX none (c = 0), asrn (c = 1) and uniform-matched (uniform at c = 1) against the SB3 engine's
+    runs of those variants, per algorithm; the SB3 rows of several folders are pooled by (variant,
+    seed), a seed counted once."""
     out: dict[str, Any] = {"sources": [s["path"] for s in sb3], "algos": {}}
     pooled: dict[str, dict[tuple[str, int], dict[str, str]]] = {}
     for s in sb3:
@@ -367,9 +396,11 @@ def cross_check(table: list[dict[str, str]], sb3: list[dict[str, Any]]) -> dict[
             pooled.setdefault(s["algo"], {}).setdefault((r["variant"], int(r["seed"])), r)
     for algo, rows in pooled.items():
         entry = {}
-        for variant, amount in (("none", 0.0), ("asrn", 1.0)):
+        for variant, condition, amount in CROSS_VARIANTS:
             theirs = [r for (v, _), r in sorted(rows.items()) if v == variant]
-            mine = [r for r in table if r["algo"] == algo and r["condition"] == "asrn" and float(r["amount"]) == amount]
+            mine = [
+                r for r in table if r["algo"] == algo and r["condition"] == condition and float(r["amount"]) == amount
+            ]
             if not theirs or not mine:
                 continue
             k1, k2 = sum(r["success"] == "True" for r in mine), sum(r["success"] == "True" for r in theirs)
@@ -405,7 +436,8 @@ def cross_markdown(cross: dict[str, Any]) -> str:
     lines = [
         "# Cross-check: the JAX engine against the SB3 engine (consultant settings)",
         "",
-        "JAX none is the dose-response's c = 0, JAX asrn its c = 1; SB3 rows from "
+        "JAX none is the dose-response's c = 0, JAX asrn its asrn at c = 1, JAX uniform-matched its uniform "
+        "at c = 1; SB3 rows from "
         + ", ".join(f"`{p}`" for p in cross["sources"])
         + " (a seed counted once). Success fractions with Wilson 95% intervals; the difference with "
         "Newcombe's hybrid score interval; agree: the difference's interval holds 0.",

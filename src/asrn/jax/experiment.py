@@ -285,14 +285,14 @@ class JaxEngine:
     def env(self, config: JaxConsultantConfig) -> tuple[Any, Any]:
         from asrn.jax.envs import DeepBandit
 
-        env = DeepBandit()
-        params = env.default_params.replace(**config.env_kwargs())
-        return env, params
+        env = DeepBandit(**config.env_kwargs())
+        return env, env.default_params
 
     def describe(self, config: JaxConsultantConfig) -> dict[str, Any]:
         import importlib.metadata as metadata
 
         agent = self.agent_config(config)
+        self.code_digest(config)
         _, env_params = self.env(config)
         versions = {}
         for dist in ("jax", "jaxlib", "flax", "optax"):
@@ -311,7 +311,32 @@ class JaxEngine:
         }
 
     def program(self, config: JaxConsultantConfig, batch: int) -> Program:
-        return _JaxProgram(self, config, batch)
+        """The compiled batch (kept: a later run of the same settings and shape reuses its compile)."""
+        key = (config, batch)
+        if key not in _PROGRAMS:
+            if len(_PROGRAMS) >= 8:
+                _PROGRAMS.pop(next(iter(_PROGRAMS)))
+            _PROGRAMS[key] = _JaxProgram(self, config, batch)
+        return _PROGRAMS[key]
+
+    def code_digest(self, config: JaxConsultantConfig) -> str:
+        """SHA-256 of the sources that train a run (recorded with every chunk: one study, one code),
+        read once per process, when the agent's module is first imported (:meth:`describe`)."""
+        import importlib.util
+
+        if config.algo in _CODE:
+            return _CODE[config.algo]
+        h = hashlib.sha256()
+        for name in ("_nets", config.algo, "scheme", "envs", "seeding"):
+            spec = importlib.util.find_spec(f"asrn.jax.{name}")
+            if spec is not None and spec.origin:
+                h.update(name.encode() + b"\0" + Path(spec.origin).read_bytes())
+        _CODE[config.algo] = h.hexdigest()
+        return _CODE[config.algo]
+
+
+_PROGRAMS: dict[tuple[JaxConsultantConfig, int], Program] = {}
+_CODE: dict[str, str] = {}
 
 
 class _JaxProgram:
@@ -349,7 +374,7 @@ class _JaxProgram:
         counts = np.asarray(out.td_count, dtype=np.float64)[:, :, -self._tail :].sum(axis=-1)
         with np.errstate(invalid="ignore", divide="ignore"):
             share = counts[:, 1] / counts.sum(axis=1)
-        rms = np.asarray(self._jax.vmap(self._scheme.rms)(state), dtype=np.float64)
+        rms = np.asarray(self._scheme.rms(state), dtype=np.float64)
         return {
             "score": score,
             "td_boring": np.asarray(out.td_boring, dtype=np.float64),
@@ -398,6 +423,8 @@ class Study:
     matched: dict[str, Any] | None
     seconds: float
     first_chunk_seconds: float
+    code_sha256: list[str] = dataclasses.field(default_factory=list)
+    """The digests of the training code of the chunks (:meth:`JaxEngine.code_digest`): one, normally."""
 
 
 def spec_digest(spec: dict[str, Any]) -> str:
@@ -457,6 +484,7 @@ def run_chunks(
     seconds = build_seconds = 0.0
     programs: dict[int, Program] = {}
     first_calls: dict[int, float] = {}
+    codes: set[str | None] = set()
     matched: dict[str, Any] | None = None
     sigma: float | None = None
     try:
@@ -483,8 +511,11 @@ def run_chunks(
                     done["seconds"] = time.perf_counter() - t0
                     if batch not in first_calls:  # jax compiles at a shape's first call
                         first_calls[batch] = done["seconds"]
+                    code = getattr(engine, "code_digest", None)
+                    done["code"] = code(config) if code is not None else None
                     _write_chunk(outdir, name, digest, chunk_seeds, phase, done)
                 seconds += float(done["seconds"])
+                codes.add(done.get("code"))
                 rows.extend(done["rows"])
                 curves.append(done["curves"])
                 bar.update(1)
@@ -498,7 +529,8 @@ def run_chunks(
     if matched is None and outdir.owned(matched_file) and not any(c.variant == MATCHED for p in phases for c in p):
         outdir.remove(matched_file)  # a stale sigma of an earlier run with other variants
     first = build_seconds + sum(first_calls.values())
-    return Study(rows, {"boring": stack[:, 0], "interesting": stack[:, 1]}, matched, seconds, first)
+    code = sorted(c for c in codes if c)
+    return Study(rows, {"boring": stack[:, 0], "interesting": stack[:, 1]}, matched, seconds, first, code)
 
 
 def _label(row: dict[str, Any]) -> str:
@@ -628,6 +660,7 @@ def _write_chunk(
         "conditions": [c.label for c in phase],
         "curves_sha256": hashlib.sha256(data).hexdigest(),
         "seconds": done["seconds"],
+        "code_sha256": done.get("code"),
         "rows": done["rows"],
     }
     outdir.write_json(f"{name}.json", record)  # last: the chunk counts as done once this exists
@@ -657,7 +690,8 @@ def _read_chunk(
         return None
     with np.load(npz_path) as z:
         curves = z["curves"]
-    return {"rows": record["rows"], "curves": curves, "seconds": float(record.get("seconds", 0.0))}
+    seconds = float(record.get("seconds", 0.0))
+    return {"rows": record["rows"], "curves": curves, "seconds": seconds, "code": record.get("code_sha256")}
 
 
 def _matched_record(
@@ -769,6 +803,7 @@ def _save_runs(
         "matched_sigma": None if study.matched is None else study.matched["matched_sigma"],
         "unit_seconds": study.seconds,
         "first_chunk_seconds": study.first_chunk_seconds,
+        "code_sha256": study.code_sha256,
     }
     outdir.write_json("run.json", run)
 
