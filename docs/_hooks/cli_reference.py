@@ -2,16 +2,17 @@
 the site is built, so that it can never drift from the parsers.
 
 A page that holds the line ``<!-- asrn-cli-reference -->`` gets, in its place, one section per
-command: its description and its full ``--help`` text, defaults and examples included.
+command: its one-line summary and its full ``--help`` text, defaults and examples included.
 """
 
 from __future__ import annotations
 
 import argparse
+import html
 import os
 
 MARKER = "<!-- asrn-cli-reference -->"
-WIDTH = "100"
+WIDTH = "80"  # the help text fits the page's code blocks without a scroll bar
 
 
 def subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
@@ -19,6 +20,14 @@ def subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             return dict(action.choices)
+    return {}
+
+
+def summaries(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Each subcommand's one-line summary, as ``asrn --help`` lists it."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return {a.dest: a.help or "" for a in action._choices_actions}
     return {}
 
 
@@ -31,10 +40,12 @@ def reference() -> str:
 
         parser = build_parser()
         parts = ["## asrn", "", "```text", parser.format_help().rstrip(), "```", ""]
+        summary = summaries(parser)
         for name, sub in subcommands(parser).items():
             parts += [f"## asrn {name}", ""]
-            if sub.description:
-                parts += [sub.description.strip().split("\n\n")[0], ""]
+            if summary.get(name):
+                text = html.escape(summary[name].strip(), quote=False)
+                parts += [text[0].upper() + text[1:] + ("" if text.endswith(".") else "."), ""]
             parts += ["```text", sub.format_help().rstrip(), "```", ""]
         return "\n".join(parts)
     finally:
