@@ -810,9 +810,8 @@ def _save_runs(
 
 def write_report(outdir: OutputDir) -> dict[str, Any]:
     """``summary.json`` and the SB3 engine's two figures, from the saved files alone."""
-    from asrn.experiments.consultant.experiment import load_runs
     from asrn.experiments.consultant.plot import plot_curves, plot_seeds
-    from asrn.experiments.consultant.report import summarise
+    from asrn.experiments.consultant.report import load_runs, summarise
 
     run, rows, curves = load_runs(outdir.path)
     summary = summarise(run, rows)
