@@ -135,3 +135,19 @@ def check_memory(needed: float, what: str, fraction: float = 0.9) -> None:
         raise ValueError(
             f"{what} needs about {format_bytes(needed)} of memory, but {format_bytes(available)} is available"
         )
+
+
+def check_finite_outcome(what: str, q: np.ndarray, *others: np.ndarray | None, asrn: bool = False) -> None:
+    """Refuse a run whose numbers left the float range: a NaN or infinite Q (one per agent, the
+    last axis its arms) or any other result array, instead of reporting NaN as a result.
+
+    Both bandit engines call it on their results, so a run fails on both or on neither.
+    """
+    finite = np.isfinite(q).all(axis=-1)
+    if finite.all() and all(x is None or np.isfinite(x).all() for x in others):
+        return
+    hint = " (with ASRN: the calibration rewards' variance overflows once they exceed about 1e154)" if asrn else ""
+    raise ValueError(
+        f"{what}: {int(finite.size - finite.sum())} of {finite.size} agent(s) end with a non-finite Q or loss: "
+        f"the rewards, or the values learned from them, overflow the float range{hint}"
+    )

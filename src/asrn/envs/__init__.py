@@ -13,8 +13,7 @@ module beyond the tabular bandit is imported until ``gymnasium.make`` asks for i
 
 from gymnasium.envs.registration import register, registry
 
-from asrn.envs.bandit import LEFT, RIGHT, BanditArms, TwoArmedBanditEnv, VectorBandit
-from asrn.experiments.bandit.fig2 import FIG2
+from asrn.envs.bandit import FIG2, LEFT, RIGHT, BanditArms, TwoArmedBanditEnv, VectorBandit
 
 ENV_IDS: list[str] = []
 """Every Gymnasium id this package registers (each is run through ``check_env`` in the tests)."""

@@ -1,6 +1,8 @@
 """The two-armed Gaussian bandit of the paper, as a Gymnasium env and in vectorised form.
 
-The k-armed generalisation, with arms that switch or drift, is :mod:`asrn.envs.karmed`.
+The k-armed generalisation, with arms that switch or drift, is :mod:`asrn.envs.karmed`. The
+bandit's reference settings, fig 2 of the paper as the reference program ran it (:data:`FIG2`),
+live here too: the env's and the tabular learner's defaults, and what the experiments read.
 """
 
 from __future__ import annotations
@@ -12,19 +14,67 @@ import gymnasium as gym
 import numpy as np
 
 from asrn._validate import check_int, check_real
-from asrn.envs.karmed import VectorKArmedBandit
-from asrn.experiments.bandit.fig2 import FIG2
+from asrn.envs.karmed import VectorKArmedBandit, check_arm
 
 LEFT, RIGHT = 0, 1
 """Arm indices: left is the "boring" arm, right the "interesting" one."""
 
 
 @dataclass(frozen=True)
+class Fig2Parameters:
+    """The numbers of fig 2 (reference program), as plain scalars: the bandit's reference settings.
+
+    SPEC section 3: arms ``Normal(0, 0)`` (left, "boring") and ``Normal(1, 10^2)`` (right,
+    "interesting"); the reference learner with ``alpha = 0.1``, ``gamma = 0.9``, ``epsilon = 1``
+    decayed by ``0.999`` before every pull; 100 agents x 10000 pulls; ASRN calibrated on each
+    agent's first tenth of the pulls with 10 bins; the plot smoothed by a box filter of 300 pulls.
+
+    The defaults of :class:`BanditArms` and :class:`asrn.learners.tabular.TabularConfig`, the
+    figure presets (:mod:`asrn.experiments.bandit.config`), the demo and the sweep entry
+    ``bandit`` all read these numbers from :data:`FIG2`.
+    """
+
+    mu_left: float = 0.0
+    """Mean of the left ("boring") arm."""
+    sigma_left: float = 0.0
+    """Standard deviation of the left arm: 0, the broken arm."""
+    mu_right: float = 1.0
+    """Mean of the right ("interesting") arm."""
+    sigma_right: float = 10.0
+    """Standard deviation of the right arm."""
+    alpha: float = 0.1
+    """Learning rate of the tabular learner."""
+    gamma: float = 0.9
+    """Discount of the tabular learner."""
+    epsilon: float = 1.0
+    """Initial exploration rate."""
+    epsilon_decay: float = 0.999
+    """Factor applied to epsilon before every pull."""
+    agents: int = 100
+    """Independent agents."""
+    pulls: int = 10000
+    """Pulls per agent (T)."""
+    calibration_share: int = 10
+    """ASRN calibrates on the first ``T // calibration_share`` rewards of each agent (K = T / 10)."""
+    n_bins: int = 10
+    """ASRN bins (B)."""
+    box: int = 300
+    """Width of the box filter the plot smooths with."""
+
+    def calibration(self, pulls: int) -> int:
+        """K for a run of ``pulls`` pulls: a tenth of them, as the reference program does."""
+        return pulls // self.calibration_share
+
+
+FIG2 = Fig2Parameters()
+"""Fig 2's parameters, defined once: the one instance every caller reads."""
+
+
+@dataclass(frozen=True)
 class BanditArms:
     """Means and standard deviations of the two arms: arm ``a`` pays ``Normal(mu_a, sigma_a^2)``.
 
-    ``sigma_left = 0`` makes the broken-armed bandit. The defaults are fig 2's arms
-    (:data:`asrn.experiments.bandit.fig2.FIG2`, a leaf module).
+    ``sigma_left = 0`` makes the broken-armed bandit. The defaults are fig 2's arms (:data:`FIG2`).
     """
 
     mu_left: float = FIG2.mu_left
@@ -37,6 +87,8 @@ class BanditArms:
             check_real(name, getattr(self, name))
         for name in ("sigma_left", "sigma_right"):
             check_real(name, getattr(self, name), low=0.0)
+        check_arm("mu_left", self.mu_left, "sigma_left", self.sigma_left)
+        check_arm("mu_right", self.mu_right, "sigma_right", self.sigma_right)
 
     @property
     def mu(self) -> np.ndarray:

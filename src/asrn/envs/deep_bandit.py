@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from asrn._validate import check_int, check_real
+from asrn.envs.karmed import check_arm
 
 BORING = 0
 INTERESTING = 1
@@ -47,6 +48,8 @@ class _FeatureBandit(gym.Env):
                 check_real("sigma_interesting", sigma_interesting, low=0.0),
             ]
         )
+        check_arm("mu_boring", self.mu[0], "sigma_boring", self.sigma[0])
+        check_arm("mu_interesting", self.mu[1], "sigma_interesting", self.sigma[1])
         self.episode_length = check_int("episode_length", episode_length, minimum=1)
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(self.n_features,), dtype=np.float32)
         self.action_space = self._action_space()

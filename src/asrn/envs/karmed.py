@@ -13,6 +13,7 @@ right = 1), and every form draws the same numbers as the two-armed one.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,14 +26,54 @@ from asrn._validate import check_int, check_real
 DRIFT_STEP = 0.01
 """The random-walk step of the drifting-means scenario (Sutton and Barto, exercise 2.5)."""
 
+DRAW_BOUND = 20.0
+"""Arms must keep ``|mu| + DRAW_BOUND * sigma`` inside the float range, so that no reward drawn
+overflows to infinity: a standard normal draw stays below 14 in magnitude in both generators
+(numpy's and the compiled simulator's ziggurat tails start from a uniform of at least 2**-53)."""
+
+FLOAT_MAX = sys.float_info.max
+
+
+def check_arm(mu_name: str, mu: float, sigma_name: str, sigma: float) -> None:
+    """Refuse an arm ``Normal(mu, sigma^2)`` whose draws can overflow the float range (inf rewards),
+    naming ``sigma_name`` and the largest sigma accepted with this ``mu``."""
+    bound = (FLOAT_MAX - abs(mu)) / DRAW_BOUND
+    if sigma > bound:
+        raise ValueError(
+            f"{sigma_name} must be <= {bound:.4g} with {mu_name} = {mu:g} (|mu| + {DRAW_BOUND:g} sigma inside "
+            f"the float range, {FLOAT_MAX:.4g}, so that no draw overflows to inf), got {sigma!r}"
+        )
+
 
 def _vector(name: str, values: Any, low: float = -np.inf) -> tuple[float, ...]:
+    if isinstance(values, (str, bytes, Mapping)) or not isinstance(values, (Sequence, np.ndarray)):
+        raise ValueError(f"{name} must be a sequence of numbers, one per arm, got {_describe(values)}")
     out = tuple(
         check_real(f"{name}[{i}]", float(x) if isinstance(x, np.floating) else x, low=low) for i, x in enumerate(values)
     )
     if len(out) < 2:
         raise ValueError(f"{name} must hold at least 2 arms, got {len(out)}")
     return out
+
+
+def _check_arms(prefix: str, mu: tuple[float, ...], sigma: tuple[float, ...]) -> None:
+    if len(mu) != len(sigma):
+        raise ValueError(f"{prefix}mu and sigma must have one length, got {len(mu)} and {len(sigma)}")
+    for i, (m, s) in enumerate(zip(mu, sigma, strict=True)):
+        check_arm(f"{prefix}mu[{i}]", m, f"{prefix}sigma[{i}]", s)
+
+
+def _describe(value: Any) -> str:
+    """What a malformed value is, in a few words: ``a tuple of 2``, ``int``."""
+    if isinstance(value, (str, bytes)):
+        return type(value).__name__
+    if isinstance(value, Sequence):
+        return f"a {type(value).__name__} of {len(value)}"
+    return type(value).__name__
+
+
+SWITCH_SHAPE = "a Switch, a mapping {pull, mu, sigma} or a (pull, mu, sigma) triple"
+"""What one entry of ``switches`` may be."""
 
 
 @dataclass(frozen=True)
@@ -47,16 +88,25 @@ class Switch:
         object.__setattr__(self, "pull", check_int("switch pull", self.pull, minimum=1))
         object.__setattr__(self, "mu", _vector("switch mu", self.mu))
         object.__setattr__(self, "sigma", _vector("switch sigma", self.sigma, low=0.0))
-        if len(self.mu) != len(self.sigma):
-            raise ValueError(f"switch mu and sigma must have one length, got {len(self.mu)} and {len(self.sigma)}")
+        _check_arms("switch ", self.mu, self.sigma)
 
     @classmethod
-    def make(cls, value: Any) -> Switch:
-        """A switch from a :class:`Switch`, a mapping ``{pull, mu, sigma}`` or a triple."""
+    def make(cls, value: Any, name: str = "switch") -> Switch:
+        """A switch from a :class:`Switch`, a mapping ``{pull, mu, sigma}`` or a triple; anything
+        else is refused naming ``name`` and the shapes accepted."""
         if isinstance(value, Switch):
             return value
         if isinstance(value, Mapping):
+            keys = ("pull", "mu", "sigma")
+            for key in keys:
+                if key not in value:
+                    raise ValueError(f"{name}: missing {key!r} (a switch is {SWITCH_SHAPE})")
+            for key in value:
+                if key not in keys:
+                    raise ValueError(f"{name}: unknown key {key!r} (a switch is {SWITCH_SHAPE})")
             return cls(value["pull"], value["mu"], value["sigma"])
+        if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) or len(value) != 3:
+            raise ValueError(f"{name} must be {SWITCH_SHAPE}, got {_describe(value)}")
         pull, mu, sigma = value
         return cls(pull, mu, sigma)
 
@@ -79,9 +129,10 @@ class KArms:
     def __post_init__(self) -> None:
         object.__setattr__(self, "mu", _vector("mu", self.mu))
         object.__setattr__(self, "sigma", _vector("sigma", self.sigma, low=0.0))
-        if len(self.mu) != len(self.sigma):
-            raise ValueError(f"mu and sigma must have one length, got {len(self.mu)} and {len(self.sigma)}")
-        switches = tuple(Switch.make(s) for s in self.switches)
+        _check_arms("", self.mu, self.sigma)
+        if isinstance(self.switches, (str, bytes, Mapping)) or not isinstance(self.switches, (Sequence, np.ndarray)):
+            raise ValueError(f"switches must be a sequence of switches, got {_describe(self.switches)}")
+        switches = tuple(Switch.make(s, f"switches[{i}]") for i, s in enumerate(self.switches))
         object.__setattr__(self, "switches", switches)
         object.__setattr__(self, "drift", check_real("drift", self.drift, low=0.0))
         pulls = [s.pull for s in switches]
@@ -195,7 +246,7 @@ class KArmedBanditEnv(gym.Env[np.int64, np.int64]):
         drift: float = 0.0,
         max_pulls: int | None = None,
     ):
-        self.arms = KArms(tuple(mu), tuple(sigma), tuple(switches), drift)
+        self.arms = KArms(mu, sigma, switches, drift)
         self.max_pulls = None if max_pulls is None else check_int("max_pulls", max_pulls, minimum=1)
         self.action_space = gym.spaces.Discrete(self.arms.k)
         self.observation_space = gym.spaces.Discrete(1)

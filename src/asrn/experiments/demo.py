@@ -1,6 +1,6 @@
 """The broken-armed bandit demo: the Boring Areas Trap without ASRN, and its cure with it.
 
-Fig 2's parameters (:mod:`asrn.experiments.bandit.fig2`, SPEC section 3, reference program):
+Fig 2's parameters (:data:`asrn.envs.bandit.FIG2`, SPEC section 3, reference program):
 arms 0, 0 / 1, 10; alpha 0.1, gamma 0.9, epsilon 1 decayed by 0.999 per pull, optimal
 initialisation, self bootstrap; ASRN calibrated on each agent's first tenth of the pulls. The
 agents learn with the numpy reference learner :func:`asrn.learners.tabular.run_tabular`.
@@ -12,8 +12,8 @@ import time
 from dataclasses import dataclass, replace
 
 from asrn._validate import check_int, check_seed
+from asrn.envs.bandit import FIG2
 from asrn.experiments.bandit.config import REFERENCE
-from asrn.experiments.bandit.fig2 import FIG2
 from asrn.learners.tabular import run_tabular
 
 SMOKE = {"agents": 20, "pulls": 300}

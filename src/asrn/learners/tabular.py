@@ -36,10 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from asrn._validate import check_choice, check_int, check_real
-from asrn.envs.bandit import RIGHT, BanditArms, VectorBandit
+from asrn._validate import check_choice, check_finite_outcome, check_int, check_memory, check_real
+from asrn.envs.bandit import FIG2, RIGHT, BanditArms, VectorBandit
 from asrn.envs.karmed import KArms, as_karms
-from asrn.experiments.bandit.fig2 import FIG2
 from asrn.scheme import ASRN, ASRNBatch, ASRNConfig
 
 BOOTSTRAPS = ("self", "max")
@@ -133,6 +132,21 @@ def _allocate(record: tuple[str, ...], n_pulls: int, n_agents: int, k: int) -> d
     return out
 
 
+def _memory_needed(n_agents: int, n_pulls: int, k: int, record: tuple[str, ...], asrn: ASRNConfig | None) -> float:
+    """Bytes :func:`run_tabular` allocates, estimated before anything is (a user sets the sizes):
+    the records, the agents' state and each pull's temporaries, and ASRN's buffers and fit."""
+    n = float(n_agents)
+    sizes = {"prefers_right": 1, "q": 8 * k}
+    records = sum(n_pulls * n * sizes.get(name, 8) for name in set(record) if name in RECORDS)
+    state = n * 8 * (3 * k + 16)
+    scheme = 0.0
+    if asrn is not None:
+        capacity = asrn.window_size if asrn.refit == "window" else asrn.calibration
+        per_bin = 17 * asrn.n_bins if asrn.binning == "uniform" else 0
+        scheme = n * capacity * (16 + 64 + per_bin)
+    return records + state + scheme
+
+
 def run_tabular(
     config: TabularConfig,
     arms: BanditArms | KArms,
@@ -150,6 +164,10 @@ def run_tabular(
     n_agents = check_int("n_agents", n_agents, minimum=1)
     n_pulls = check_int("n_pulls", n_pulls, minimum=1)
     k = as_karms(arms).k
+    check_memory(
+        _memory_needed(n_agents, n_pulls, k, tuple(record), asrn),
+        f"a run of {n_agents} agents x {n_pulls} pulls (record={tuple(record)!r})",
+    )
     out = _allocate(tuple(record), n_pulls, n_agents, k)
     env_rng, agent_rng, noise_rng = spawn_streams(seed)
     bandit = VectorBandit(n_agents, arms, env_rng)
@@ -178,6 +196,7 @@ def run_tabular(
                 out[name][t] = value
         if out["loss"] is not None:
             out["loss"][t] = np.abs(step)
+    check_finite_outcome("run_tabular", q, out["loss"], asrn=asrn is not None)
     return TabularRun(q_final=q, **out)
 
 

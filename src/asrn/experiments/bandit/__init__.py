@@ -2,8 +2,9 @@
 
 One module per concern, read in this order:
 
-- :mod:`~asrn.experiments.bandit.fig2`: fig 2's parameters, the one definition the demo, the
-  presets, the sweep entry and the learner defaults read;
+- fig 2's parameters, the one definition the demo, the presets, the sweep entry and the learner
+  defaults read, are the bandit's reference settings: :data:`asrn.envs.bandit.FIG2` (the old
+  name :mod:`~asrn.experiments.bandit.fig2` keeps an alias that warns);
 - :mod:`~asrn.experiments.bandit.config`: one frozen config per figure and the two presets,
   ``reference`` (what made the published images) and ``paper`` (the paper's text);
 - :mod:`~asrn.experiments.bandit.run`: the runs of the fast simulator, each writing a tidy CSV
@@ -17,5 +18,5 @@ One module per concern, read in this order:
 - :mod:`~asrn.experiments.bandit.sweep`: the ``bandit`` experiment of the sweep registry.
 
 The command line is ``asrn reproduce`` (:mod:`asrn.experiments.reproduce`). This package
-imports nothing on its own, so that :mod:`~asrn.experiments.bandit.fig2` stays a leaf.
+imports nothing on its own.
 """

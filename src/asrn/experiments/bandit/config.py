@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 
 from asrn._validate import check_int, check_real
-from asrn.envs.bandit import BanditArms
-from asrn.experiments.bandit.fig2 import FIG2
+from asrn.envs.bandit import FIG2, BanditArms
 from asrn.learners.tabular import TabularConfig
 from asrn.scheme import ASRNConfig
 

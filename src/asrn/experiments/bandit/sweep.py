@@ -12,8 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from asrn._validate import check_choice, check_int
-from asrn.envs.bandit import BanditArms
-from asrn.experiments.bandit.fig2 import FIG2
+from asrn.envs.bandit import FIG2, BanditArms
 from asrn.experiments.registry import Experiment, Scalar, register_experiment
 from asrn.learners.tabular import TabularConfig, run_tabular
 from asrn.scheme import ASRNConfig
@@ -26,7 +25,7 @@ BANDIT_ENGINES = ("fast", "numpy")
 class BanditParams:
     """One bandit run: ``agents`` independent tabular Q-learners, ``pulls`` pulls each.
 
-    Defaults: fig 2 of the reference program (SPEC section 3; :mod:`asrn.experiments.bandit.fig2`),
+    Defaults: fig 2 of the reference program (SPEC section 3; :data:`asrn.envs.bandit.FIG2`),
     without ASRN, with fig 5's 50 agents.
     """
 

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from asrn._validate import check_choice, check_int, check_memory
+from asrn._validate import check_choice, check_finite_outcome, check_int, check_memory
 from asrn.envs.bandit import BanditArms
 from asrn.envs.karmed import KArms, as_karms
 from asrn.learners.fast import _kernel as kn
@@ -234,6 +234,22 @@ def _memory_needed(total: int, k: int, n_pulls: int, mode: int, stride: int, tra
     return float(total) * 8 * (k + 1) + aggregates + float(trace)
 
 
+def _windows(windows: Sequence[tuple[int, int]]) -> np.ndarray:
+    """The pull windows as a ``(W, 2)`` array, each ``start <= stop``; anything else refused."""
+    shape = "a pull range (start, stop) with start <= stop"
+    if isinstance(windows, (str, bytes)) or not isinstance(windows, (Sequence, np.ndarray)):
+        raise ValueError(f"windows must be a sequence of (start, stop) pull ranges, got {type(windows).__name__}")
+    rows = []
+    for i, w in enumerate(windows):
+        if isinstance(w, (str, bytes)) or not isinstance(w, (Sequence, np.ndarray)) or len(w) != 2:
+            raise ValueError(f"windows[{i}] must be {shape}, got {w!r}")
+        lo, hi = check_int(f"windows[{i}] start", w[0]), check_int(f"windows[{i}] stop", w[1])
+        if lo > hi:
+            raise ValueError(f"windows[{i}] must be {shape}, got ({lo}, {hi})")
+        rows.append((lo, hi))
+    return np.array(rows, dtype=np.int64).reshape(-1, 2)
+
+
 def _records(mode: int, total: int, k: int, n_pulls: int, stride: int, track_best: bool, windows) -> kn.Records:
     """Output arrays, empty where the mode does not fill them."""
     if mode == 0:
@@ -244,8 +260,7 @@ def _records(mode: int, total: int, k: int, n_pulls: int, stride: int, track_bes
     agg = (n_blocks, -(-n_pulls // stride)) if mode >= 1 else (0, 0)
     best = agg if track_best else (0, 0)
     trace = (total, n_pulls) if mode == 2 else (0, 0)
-    win = np.array([[check_int("window start", lo), check_int("window stop", hi)] for lo, hi in windows])
-    win = win.astype(np.int64).reshape(-1, 2)
+    win = _windows(windows)
     if win.size and mode == 0:
         raise ValueError("windows need record='summary' or 'trace'")
     return kn.Records(
@@ -355,6 +370,7 @@ def simulate(
     # blocks, and so every number, stays the same.
     with numba.parallel_chunksize(_CHUNK):
         kn.simulate_kernel(n_pulls, _pack_learner(config, q_init), packed_arms, _pack_scheme(asrn), streams, rec)
+    check_finite_outcome("simulate", rec.q_final, rec.loss_right, rec.loss_left, asrn=asrn is not None)
     return _results(rec, n_pulls)
 
 
