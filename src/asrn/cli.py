@@ -25,9 +25,27 @@ COMMAND_MODULES = [
 """Modules that add a subcommand. Their top level imports only light dependencies."""
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """The help of every command: a description and an epilog of examples keep their line breaks,
+    and an option that takes a value ends its help with its default, unless the help already says
+    what the default is (SPEC 8: defaults in the help)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if not action.option_strings or action.nargs == 0 or action.required or "default" in text.lower():
+            return text
+        if action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        shown = " ".join(map(str, action.default)) if isinstance(action.default, list | tuple) else action.default
+        return f"{text} (default {shown if str(shown) else 'none'})".replace("%", "%%")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse echoes the offending argument: strip control characters from it first (the
-    subcommands' parsers are of this class too)."""
+    subcommands' parsers are of this class too, and share :class:`HelpFormatter`)."""
+
+    def __init__(self, *args, formatter_class: type[argparse.HelpFormatter] = HelpFormatter, **kwargs):
+        super().__init__(*args, formatter_class=formatter_class, **kwargs)
 
     def error(self, message: str):
         super().error(clean_terminal(message))
