@@ -2,6 +2,8 @@
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+# Material prints a banner about its successor on every build; the build's own warnings still show.
+export NO_MKDOCS_2_WARNING := 1
 
 .PHONY: reproduce test lint docs install-test
 
