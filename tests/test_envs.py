@@ -67,7 +67,7 @@ def test_truncation_after_max_pulls():
 
 
 def test_bad_env_arguments():
-    with pytest.raises(ValueError, match="sigma_left must be a real number in \\[0, inf\\]"):
+    with pytest.raises(ValueError, match="sigma_left must be a finite real number >= 0"):
         TwoArmedBanditEnv(sigma_left=-1.0)
     with pytest.raises(ValueError, match="max_pulls must be an integer >= 1"):
         TwoArmedBanditEnv(max_pulls=0)

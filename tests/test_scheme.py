@@ -396,5 +396,5 @@ def test_stateful_scheme_rejects_non_finite_input():
 
 
 def test_negative_sigma_refused():
-    with pytest.raises(ValueError, match=r"sigma must be a real number in \[0, inf\]"):
+    with pytest.raises(ValueError, match=r"sigma must be a finite real number >= 0, got -0.1"):
         UniformNoise(-0.1)

@@ -44,16 +44,31 @@ def check_real(
     low_open: bool = False,
     high_open: bool = False,
 ) -> float:
-    """Return ``value`` as a finite ``float`` inside the stated interval, or raise naming ``name``."""
-    interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    """Return ``value`` as a finite ``float`` inside the stated interval, or raise naming ``name``.
+
+    The message states the interval the way a reader takes it: ``in [0, 1)`` when both bounds are
+    finite, ``a finite real number >= 0`` when one is infinite (never ``[0, inf]``).
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number in {interval}, got {value!r}")
+        raise ValueError(f"{name} must be {_interval(low, high, low_open, high_open)}, got {value!r}")
     value = float(value)
     too_low = value <= low if low_open else value < low
     too_high = value >= high if high_open else value > high
     if not np.isfinite(value) or too_low or too_high:
-        raise ValueError(f"{name} must be a real number in {interval}, got {value!r}")
+        raise ValueError(f"{name} must be {_interval(low, high, low_open, high_open)}, got {value!r}")
     return value
+
+
+def _interval(low: float, high: float, low_open: bool, high_open: bool) -> str:
+    bounded_low, bounded_high = np.isfinite(low), np.isfinite(high)
+    if bounded_low and bounded_high:
+        return f"a real number in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    limits = []
+    if bounded_low:
+        limits.append(f"{'>' if low_open else '>='} {low:g}")
+    if bounded_high:
+        limits.append(f"{'<' if high_open else '<='} {high:g}")
+    return " ".join(["a finite real number", *limits])
 
 
 def check_choice(name: str, value: Any, choices: tuple[str, ...]) -> str:

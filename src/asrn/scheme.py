@@ -39,6 +39,7 @@ has ``S_b = 0`` (no evidence of reward variance there), so it receives the full 
 
 from __future__ import annotations
 
+import numbers
 import os
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -325,7 +326,7 @@ class ASRN:
     """
 
     def __init__(self, config: ASRNConfig | None = None, rng: np.random.Generator | int | None = None):
-        self.config = config if config is not None else ASRNConfig()
+        self.config = _check_config(config if config is not None else ASRNConfig())
         if rng is None or isinstance(rng, (int, np.integer)):
             rng = np.random.default_rng(rng)
         if not isinstance(rng, np.random.Generator):
@@ -547,6 +548,7 @@ class ASRN:
             return
         if self._fit.n_bins != cfg.n_bins:
             raise ValueError(f"fit: has {self._fit.n_bins} bins, the config says n_bins={cfg.n_bins}")
+        _check_noise(self._fit, cfg.uniform_sigma)
         if self.seen <= boundary:
             raise ValueError(f"seen: {self.seen} rewards is not past calibration ({boundary}) but the state has a fit")
         limit = cfg.window_size + cfg.interval if cfg.refit == "window" else 0
@@ -578,7 +580,7 @@ class ASRNBatch:
         self.n = check_int("n", n, minimum=1)
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {rng!r}")
-        self.config = config
+        self.config = _check_config(config)
         self.rng = rng
         self.seen = 0
         capacity = config.window_size if config.refit == "window" else config.calibration
@@ -666,13 +668,58 @@ class UniformNoise:
     def __call__(self, v: Any, r: Any) -> Any:
         scalar = np.ndim(r) == 0
         r_arr = check_finite_array("r (rewards)", r)
-        out = r_arr + self.sigma * self.rng.standard_normal(r_arr.shape)
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = _finite_noised(r_arr + self.sigma * self.rng.standard_normal(r_arr.shape))
         return float(out) if scalar else out
 
 
 # --------------------------------------------------------------------------------------------
 # Plain-data helpers
 # --------------------------------------------------------------------------------------------
+
+
+def _check_config(config: Any) -> ASRNConfig:
+    if not isinstance(config, ASRNConfig):
+        raise TypeError(f"config must be an ASRNConfig, got {type(config).__name__}")
+    return config
+
+
+_NOISE_RTOL = 1e-9
+"""How far a saved ``N`` may be from what its ``S`` gives (rounding of a JSON round trip, or of the
+compiled simulator's fit, is ~1e-16): relative to ``S_max^2``, on the squares."""
+
+
+def _check_noise(fitted: ASRNFit, uniform_sigma: float | None) -> None:
+    """Refuse a fit whose ``N`` no fit makes from its ``S``: ``N_b = sqrt(S_max^2 - S_b^2)``, or the
+    one ``uniform_sigma`` in every bin for that control, to rounding."""
+    S, N = fitted.S, fitted.N
+    if uniform_sigma is not None:
+        if not np.allclose(N, uniform_sigma, rtol=1e-12, atol=0.0):
+            raise ValueError(f"fit.N: must be uniform_sigma = {uniform_sigma:g} in every bin (the config's control)")
+        return
+    S_max2 = S.max(axis=-1, keepdims=True) ** 2
+    gap = np.abs(N**2 + S**2 - S_max2)
+    if np.any(gap > _NOISE_RTOL * np.maximum(S_max2, np.finfo(float).tiny)):
+        raise ValueError("fit.N: contradicts fit.S, it must be N_b = sqrt(S_max^2 - S_b^2) in every bin")
+
+
+def _check_words(node: Any, where: str) -> None:
+    """Every number of a bit generator's state is a word: an integer >= 0 (``has_uint32`` 0 or 1)."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if where == "rng" and key == "bit_generator":
+                continue
+            _check_words(value, f"{where}.{key}")
+        return
+    if isinstance(node, (list, tuple, np.ndarray)):
+        for i, value in enumerate(np.asarray(node, dtype=object).ravel()):
+            _check_words(value, f"{where}[{i}]")
+        return
+    if isinstance(node, (bool, np.bool_)) or not isinstance(node, numbers.Integral) or int(node) < 0:
+        shown = repr(node) if len(repr(node)) <= 40 else repr(node)[:37] + "..."
+        raise ValueError(f"{where}: must be an integer >= 0, got {shown}")
+    if where == "rng.has_uint32" and int(node) not in (0, 1):
+        raise ValueError(f"{where}: must be 0 or 1, got {int(node)}")
 
 
 def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
@@ -684,8 +731,12 @@ def _rng_from_state(state: dict[str, Any]) -> np.random.Generator:
     bit_gen_cls = getattr(np.random, str(name), None)
     if bit_gen_cls is None or not isinstance(bit_gen_cls, type) or not issubclass(bit_gen_cls, np.random.BitGenerator):
         raise ValueError(f"ASRN state names an unknown bit generator: {name!r}")
+    _check_words(state, "rng")
     bit_gen = bit_gen_cls()
-    bit_gen.state = state
+    try:
+        bit_gen.state = state
+    except (OverflowError, ValueError, TypeError, KeyError) as err:
+        raise ValueError(f"rng: the state does not fit {name}: {err}") from None
     return np.random.Generator(bit_gen)
 
 
