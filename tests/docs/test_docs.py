@@ -1,8 +1,10 @@
 """Every code block of the README and the guide runs, and every `asrn ...` line they show parses.
 
 - A ```python block runs on its own, as a reader would paste it, in a fresh interpreter in an
-  empty folder. A block whose first line is a comment containing the word "fragment" is shown,
-  not run. Blocks that import torch or Stable-Baselines3 need the deep extra and are marked so.
+  empty folder. A block that includes a file (`--8<-- "examples/x.py"`, the site's snippets)
+  runs that file; every script in examples/ is included by some page. A block whose first line
+  is a comment containing the word "fragment" is shown, not run. Blocks that import torch or
+  Stable-Baselines3 need the deep extra and are marked so.
 - An `asrn ...` command in a ```console block (after `$ `) or a bare ``` block is parsed by the
   real parser (asrn.cli.build_parser()): a renamed or removed option fails here.
 """
@@ -39,6 +41,14 @@ def blocks(path: Path) -> list[tuple[str, str, int]]:
     return [(m.group(1), m.group(2), text.count("\n", 0, m.start()) + 1) for m in FENCE.finditer(text)]
 
 
+SNIPPET = re.compile(r'^--8<-- "([^"]+)"\s*$', re.M)
+
+
+def resolve_snippets(body: str) -> str:
+    """A block's text with each ``--8<-- "path"`` line replaced by the file (as the site shows it)."""
+    return SNIPPET.sub(lambda m: (ROOT / m.group(1)).read_text(encoding="utf-8"), body)
+
+
 def is_fragment(body: str) -> bool:
     first = body.lstrip("\n").split("\n", 1)[0].strip()
     return first.startswith("#") and "fragment" in first.lower()
@@ -48,6 +58,7 @@ def python_blocks() -> list:
     params = []
     for path in markdown_files():
         for lang, body, line in blocks(path):
+            body = resolve_snippets(body)
             if lang != "python" or is_fragment(body):
                 continue
             marks = [pytest.mark.deep] if DEEP_IMPORTS.search(body) else []
@@ -88,6 +99,14 @@ def test_a_fragment_is_recognised():
     assert is_fragment("\n#   a FRAGMENT of a loop\n")
     assert not is_fragment("import numpy as np  # fragment\n")
     assert not is_fragment("import numpy as np\n")
+
+
+def test_every_example_is_shown_in_a_page():
+    included = set()
+    for path in markdown_files():
+        included |= set(SNIPPET.findall(path.read_text(encoding="utf-8")))
+    examples = {p.relative_to(ROOT).as_posix() for p in (ROOT / "examples").glob("*.py")}
+    assert examples and examples <= included, f"not in any page (so never run): {sorted(examples - included)}"
 
 
 @pytest.mark.parametrize("body", PYTHON_BLOCKS)
