@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from dataclasses import replace
 
 import numpy as np
@@ -54,15 +53,22 @@ def test_sb3_seed_is_derived_through_seedsequence():
         sb3_seed(-1)
 
 
-def test_drive_run_is_locked_while_another_process_trains_it(tmp_path):
+def test_drive_run_is_locked_while_another_process_trains_it(tmp_path, capsys):
+    from asrn._io import LOCK_NAME, DirLock
     from asrn.experiments.drive import RunLocked, run_seed
 
     run_dir = tmp_path / "runs" / "none_s0"
     run_dir.mkdir(parents=True)
-    (run_dir / "lock").write_text(str(os.getppid()))  # a live process
-    with pytest.raises(RunLocked, match="being trained"):
-        run_seed("none", 0, out_dir=tmp_path, config=SMOKE, progress=False)
-    assert (run_dir / "lock").exists()
+    with DirLock(run_dir, command="asrn drive none seed 0"):  # the one lock of every command
+        with pytest.raises(RunLocked, match="being trained.*asrn drive none seed 0"):
+            run_seed("none", 0, out_dir=tmp_path, config=SMOKE, progress=False)
+        assert (run_dir / LOCK_NAME).exists()
+    # The same lock keeps a second drive command out of a folder a first one writes.
+    from asrn.cli import main
+
+    with DirLock(tmp_path, command="asrn drive"):
+        assert main(["drive", "--report-only", "--out", str(tmp_path)]) == 2
+    assert "is in use by asrn drive" in capsys.readouterr().err
 
 
 def _rows(path):

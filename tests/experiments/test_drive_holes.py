@@ -118,3 +118,9 @@ def test_a_drive_sweep_writes_only_inside_its_directory_and_shows_the_steps(tmp_
     # The sweep's directory is a drive directory: its report reads the runs there.
     assert main(["drive", "--report-only", "--out", str(tmp_path / "sweep")]) == 0
     assert (tmp_path / "sweep" / "summary.json").is_file()
+    # Or a report folder of its own gathers the runs of several sweeps.
+    report = ["drive", "--report-only", "--out", str(tmp_path / "report"), "--runs-from", str(tmp_path / "sweep")]
+    assert main(report) == 0
+    assert json.loads((tmp_path / "report" / "summary.json").read_text())["variants"]["none"]["n_seeds"] == 1
+    twice = [*report, str(tmp_path / "sweep")]
+    assert main(twice) == 2  # the same run found twice

@@ -31,7 +31,7 @@ import numpy as np
 
 from asrn._io import OutputDir, UsageError, read_json
 from asrn.experiments.consultant.config import CHOICES, ConsultantConfig, curve_columns
-from asrn.experiments.consultant.report import load_runs, write_report
+from asrn.experiments.consultant.report import write_report
 from asrn.experiments.deep import matched_sigma
 
 SWEEP_DIR = "sweep"
@@ -225,4 +225,21 @@ def _unit_seconds(path: Path) -> float:
     return total
 
 
-__all__ = ["MATCHED_FILE", "load_runs", "run_consultant"]
+_MOVED = {"load_runs": "asrn.experiments.consultant.report"}
+"""Names that lived here, still importable (with a DeprecationWarning, once)."""
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _MOVED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+    import warnings
+
+    warnings.warn(
+        f"{__name__}.{name} moved to {_MOVED[name]}.{name}; import it from there", DeprecationWarning, stacklevel=2
+    )
+    value = globals()[name] = getattr(importlib.import_module(_MOVED[name]), name)
+    return value
+
+
+__all__ = ["MATCHED_FILE", "run_consultant"]

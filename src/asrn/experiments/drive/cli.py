@@ -7,7 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from asrn._io import OutputDir
+from asrn._io import OutputDir, locked_dir
 from asrn._validate import check_int, check_seed
 from asrn.experiments.deep import check_variant, require_deep
 from asrn.experiments.drive.config import DEEP_MODULES, DRIVE_VARIANTS, SMOKE, DriveConfig
@@ -27,6 +27,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", required=True, help="experiment directory (runs resume from checkpoints in it)")
     p.add_argument("--smoke", action="store_true", help="a seconds-long run of the same code path")
     p.add_argument("--report-only", action="store_true", help="only redraw the CSVs, summary.json and figures")
+    p.add_argument("--runs-from", nargs="+", metavar="DIR", default=[],
+                   help="also report the runs of these drive folders (drive sweeps' directories, say)")  # fmt: skip
     p.add_argument(
         "--force", action="store_true", help="discard a run in --out of other settings than these and train it afresh"
     )
@@ -45,13 +47,19 @@ def config_from_args(args: argparse.Namespace) -> DriveConfig:
 
 
 def main(args: argparse.Namespace) -> int:
-    from asrn.experiments.drive.report import REPORT_FILES, print_summary, write_report
-
+    """``asrn drive``, holding the lock of ``--out`` (:func:`asrn._io.locked_dir`) while it runs."""
     require_deep("the drive", DEEP_MODULES)
     check_int("--seeds", args.seeds, minimum=1)
     seeds = [check_seed(args.seed_start + k, "--seed-start + k") for k in range(args.seeds)]
     config = config_from_args(args)
     out = OutputDir(args.out, force=True)
+    with locked_dir(out.path, command="asrn drive"):
+        return _locked_main(args, out, seeds, config)
+
+
+def _locked_main(args: argparse.Namespace, out: OutputDir, seeds: list[int], config: DriveConfig) -> int:
+    from asrn.experiments.drive.report import REPORT_FILES, print_summary, write_report
+
     out.own_tree("runs")
     out.claim(*REPORT_FILES)  # a file of the user's there is refused now, not after hours of training
     if not args.report_only:
@@ -65,7 +73,7 @@ def main(args: argparse.Namespace) -> int:
         for variant in args.variant:
             for seed in seeds:
                 _run_and_print(variant, seed, out.path, config, not args.no_progress, args.force)
-    print_summary(write_report(out))
+    print_summary(write_report(out, args.runs_from))
     return 0
 
 

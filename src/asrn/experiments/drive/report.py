@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,19 +49,32 @@ def _read_csv(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def read_runs(out_dir: str | os.PathLike[str]) -> dict[tuple[str, int], dict[str, Any]]:
-    """Every run under ``out_dir/runs``: its episodes, evaluations and ``done.json`` (or None)."""
+def read_runs(
+    out_dir: str | os.PathLike[str], runs_from: Sequence[str | os.PathLike[str]] = ()
+) -> dict[tuple[str, int], dict[str, Any]]:
+    """Every run under ``out_dir/runs`` (and under ``DIR/runs`` for each ``DIR`` of ``runs_from``:
+    other drive folders, a drive sweep's directory say): its episodes, evaluations, ``done.json``
+    (or None) and ``folder`` (its path, relative to ``out_dir`` for its own runs). A run found
+    twice is refused."""
+    from asrn._io import UsageError
+
     runs: dict[tuple[str, int], dict[str, Any]] = {}
-    for run_dir in sorted((Path(out_dir) / "runs").glob("*_s*")):
-        episodes = _read_csv(run_dir / "episodes.csv")
-        if not episodes:
-            continue
-        done_file = run_dir / "done.json"
-        runs[(episodes[0]["variant"], episodes[0]["seed"])] = {
-            "episodes": episodes,
-            "evaluations": _read_csv(run_dir / "evaluations.csv"),
-            "done": read_json(done_file, what="run summary") if done_file.exists() else None,
-        }
+    for root in (out_dir, *runs_from):
+        for run_dir in sorted((Path(root) / "runs").glob("*_s*")):
+            episodes = _read_csv(run_dir / "episodes.csv")
+            if not episodes:
+                continue
+            key = (episodes[0]["variant"], episodes[0]["seed"])
+            folder = f"runs/{run_dir.name}" if root is out_dir else os.fspath(run_dir)
+            if key in runs:
+                raise UsageError(f"run {key[0]} seed {key[1]} is in {runs[key]['folder']!r} and in {folder!r}")
+            done_file = run_dir / "done.json"
+            runs[key] = {
+                "episodes": episodes,
+                "evaluations": _read_csv(run_dir / "evaluations.csv"),
+                "done": read_json(done_file, what="run summary") if done_file.exists() else None,
+                "folder": folder,
+            }
     return runs
 
 
@@ -188,13 +202,14 @@ def summarise(runs: dict[tuple[str, int], dict[str, Any]]) -> dict[str, Any]:
     for variant in [v for v in DRIVE_VARIANTS if v in by_variant]:
         summary["variants"][variant] = _variant_summary(by_variant[variant])
     summary.update(_comparisons(summary["variants"]))
-    matched = _matched_source(by_variant.get("asrn", {}))
+    folders = {str(seed): run.get("folder", f"runs/{v}_s{seed}") for (v, seed), run in runs.items() if v == "asrn"}
+    matched = _matched_source(by_variant.get("asrn", {}), folders)
     if matched is not None:
         summary["matched_sigma"] = matched
     return summary
 
 
-def _matched_source(seeds: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
+def _matched_source(seeds: dict[str, dict[str, Any]], folders: dict[str, str]) -> dict[str, Any] | None:
     """The ``uniform-matched`` sigma these ASRN runs give, and where it came from (SPEC 7)."""
     from asrn.experiments.deep import matched_sigma
 
@@ -204,16 +219,19 @@ def _matched_source(seeds: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
     return {
         "sigma": matched_sigma(records.values()),
         "definition": "RMS of N_b over every reward noised, pooled over the finished asrn runs",
-        "source_runs": [f"runs/asrn_s{s}" for s in sorted(records, key=int)],
+        "source_runs": [folders[s] for s in sorted(records, key=int)],
         "noised_rewards": int(sum(e["asrn_noised"] for e in records.values())),
     }
 
 
-def write_report(out: OutputDir | str | os.PathLike[str]) -> dict[str, Any]:
-    """Gather the runs in ``out`` into ``episodes.csv``, ``evaluations.csv``, ``summary.json`` and
-    the figures ``drive.png`` and ``drive-seeds.png``. Only finished runs enter the estimates."""
+def write_report(
+    out: OutputDir | str | os.PathLike[str], runs_from: Sequence[str | os.PathLike[str]] = ()
+) -> dict[str, Any]:
+    """Gather the runs in ``out`` (and in the drive folders ``runs_from``, see :func:`read_runs`)
+    into ``episodes.csv``, ``evaluations.csv``, ``summary.json``, ``summary.md`` and the figures
+    ``drive.png`` and ``drive-seeds.png``. Only finished runs enter the estimates."""
     out = out if isinstance(out, OutputDir) else OutputDir(out, force=True)
-    runs = read_runs(out.path)
+    runs = read_runs(out.path, runs_from)
     if not runs:
         raise ValueError(f"no runs found under {os.fspath(out.path / 'runs')!r}")
     check_one_setting(runs)

@@ -16,16 +16,18 @@ result always describes the settings asked for. One process at a time trains a r
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import time
+from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from asrn._io import UsageError, read_json, write_csv_atomic, write_json_atomic
+from asrn._io import DirBusyError, DirLock, UsageError, read_json, write_csv_atomic, write_json_atomic
 from asrn._validate import check_seed
 from asrn.experiments.deep import check_variant, make_model, make_vec_env, noise_record, wrap_env
 from asrn.experiments.drive.checkpoint import load_checkpoint, read_state, save_checkpoint
@@ -41,12 +43,28 @@ from asrn.experiments.drive.measures import eval_mean_seconds, final_metric
 
 _EVAL_STREAM = 0xE7A1
 DONE = "done.json"
-_RUN_FILES = (DONE, "episodes.csv", "evaluations.csv")
-"""What a run folder holds besides its ``checkpoint/`` folder and its lock."""
+_RUN_FILES = (DONE, "episodes.csv", "evaluations.csv", "lock")
+"""What a run folder holds besides its ``checkpoint/`` folder and its lock (``lock``: the pid file
+of the lock asrn 0.1.0 took)."""
 
 
-class RunLocked(RuntimeError):
-    """Another live process is training this run."""
+class RunLocked(DirBusyError, RuntimeError):
+    """Another live process is training this run (it holds the run folder's
+    :class:`~asrn._io.DirLock`)."""
+
+
+@contextlib.contextmanager
+def _run_lock(run_dir: Path, variant: str, seed: int) -> Iterator[None]:
+    """Hold the run folder's lock (:class:`asrn._io.DirLock`) while the run trains."""
+    lock = DirLock(run_dir, command=f"asrn drive {variant} seed {seed}")
+    try:
+        lock.acquire()
+    except DirBusyError as err:
+        raise RunLocked(f"run {os.fspath(run_dir)!r} is being trained: {err}", err.holder) from None
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 class RunSettingsChanged(UsageError, ValueError):
@@ -131,7 +149,7 @@ def run_seed(
     if done is not None:
         return done
     run_dir.mkdir(parents=True, exist_ok=True)
-    with _RunLock(run_dir / "lock"):
+    with _run_lock(run_dir, variant, seed):
         done = _finished_run(run_dir, variant, config, force)  # finished by another process meanwhile?
         if done is not None:
             return done
@@ -201,50 +219,6 @@ def discard_run(run_dir: Path) -> None:
     for name in _RUN_FILES:
         (run_dir / name).unlink(missing_ok=True)
     shutil.rmtree(run_dir / "checkpoint", ignore_errors=True)
-
-
-class _RunLock:
-    """An exclusive lock on one run directory: two processes must never train the same run.
-
-    The lock file holds the owner's pid; a lock left by a process that no longer exists is taken over.
-    """
-
-    def __init__(self, path: Path):
-        self.path = path
-
-    def __enter__(self) -> _RunLock:
-        for _ in range(2):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            except FileExistsError:
-                owner = self._owner()
-                if owner is not None and _alive(owner):
-                    raise RunLocked(f"{os.fspath(self.path.parent)!r} is being trained by process {owner}") from None
-                self.path.unlink(missing_ok=True)  # stale: its owner is gone
-                continue
-            with os.fdopen(fd, "w") as fh:
-                fh.write(str(os.getpid()))
-            return self
-        raise RunLocked(f"could not lock {os.fspath(self.path)!r}")
-
-    def _owner(self) -> int | None:
-        try:
-            return int(self.path.read_text().strip())
-        except (OSError, ValueError):
-            return None
-
-    def __exit__(self, *exc: object) -> None:
-        self.path.unlink(missing_ok=True)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class _Trainer:
