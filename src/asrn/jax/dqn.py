@@ -1,0 +1,338 @@
+"""DQN with ASRN in JAX: a whole training run under one ``jit``, ``vmap``ped over seeds and conditions.
+
+The agent is Stable-Baselines3's DQN at the consultant's settings (:class:`DQNConfig`; SPEC 4):
+a replay buffer, epsilon-greedy exploration decaying linearly over ``exploration_fraction`` of the
+run, uniformly random actions before ``learning_starts``, one gradient step of Huber loss every
+``train_freq`` env steps once more than ``learning_starts`` steps were taken, Adam with the
+gradient clipped to norm ``max_grad_norm``, the target network copied every
+``target_update_interval`` env steps. Time-limit truncations bootstrap from the episode's last
+observation, as SB3's buffer does (``handle_timeout_termination``).
+
+ASRN (SPEC 4) bins ``v = |y - Q(s, a)|``, ``y = r + gamma (1 - done) max_a' Q_target(s', a')``,
+computed with the raw reward under the networks that make the update, and replaces ``r`` by
+``r' ~ Normal(r, std^2)`` (:mod:`asrn.jax.scheme`; the condition, ``NoiseParams``, is data):
+
+``noise_timing="replay"`` (default, as in :mod:`asrn.learners.dqn`)
+    every replayed sample of a gradient step is a learned transition: the scheme sees the
+    ``batch_size`` pairs ``(v, r)`` of the batch in order and the target is ``y + (r' - r)``.
+``"store"``
+    once per transition, when it enters the buffer, from the first step after ``learning_starts``
+    on (earlier ones were scored by an untrained network), ``v`` under the networks of that
+    moment; the buffer keeps ``r'``.
+
+One run is a ``lax.scan`` over blocks of ``train_freq`` env steps (an inner scan) each followed
+by a gradient step. Every schedule (epsilon, learning starts, the target copy, when to train) is a
+function of the scan index, which all seeds share, so under ``vmap`` a ``lax.cond`` on it stays a
+branch taken once for all seeds (a per-seed predicate would run both branches).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from jax.flatten_util import ravel_pytree
+
+from asrn._validate import check_choice, check_int, check_real
+from asrn.jax import _nets, seeding
+
+NOISE_TIMINGS = ("replay", "store")
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Hyper-parameters of the JAX DQN; the defaults are the SB3 engine's consultant settings
+    (:data:`asrn.experiments.consultant.config.ALGORITHMS` ``["dqn"]``; SB3's defaults elsewhere)."""
+
+    steps: int = 6000
+    """Environment steps of training (a multiple of ``train_freq``)."""
+    learning_rate: float = 1e-3
+    buffer_size: int = 2000
+    learning_starts: int = 500
+    """Steps of uniformly random actions and no learning; training starts once more were taken."""
+    batch_size: int = 32
+    train_freq: int = 4
+    """Env steps between gradient steps."""
+    gradient_steps: int = 1
+    """Gradient steps after every ``train_freq`` env steps."""
+    target_update_interval: int = 250
+    """Env steps between copies of the Q-network into the target network."""
+    exploration_fraction: float = 0.5
+    exploration_initial_eps: float = 1.0
+    exploration_final_eps: float = 0.02
+    gamma: float = 0.9
+    max_grad_norm: float = 10.0
+    net_width: int = 64
+    net_depth: int = 2
+    noise_timing: str = "replay"
+    """When ASRN draws its noise: ``"replay"`` (each replayed sample) or ``"store"`` (each stored transition)."""
+    curve_points: int = 50
+    """Stretches of equal env steps over which the logs (TD losses, episode returns) are averaged."""
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "buffer_size", "batch_size", "train_freq", "gradient_steps", "target_update_interval"):
+            check_int(name, getattr(self, name), minimum=1, strict=True)
+        check_int("learning_starts", self.learning_starts, minimum=0, strict=True)
+        check_int("net_width", self.net_width, minimum=1, strict=True)
+        check_int("net_depth", self.net_depth, minimum=0, strict=True)
+        check_int("curve_points", self.curve_points, minimum=1, strict=True)
+        check_real("learning_rate", self.learning_rate, low=0.0, low_open=True)
+        check_real("exploration_fraction", self.exploration_fraction, low=0.0, high=1.0, low_open=True)
+        check_real("exploration_initial_eps", self.exploration_initial_eps, low=0.0, high=1.0)
+        check_real("exploration_final_eps", self.exploration_final_eps, low=0.0, high=1.0)
+        check_real("gamma", self.gamma, low=0.0, high=1.0)
+        check_real("max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
+        check_choice("noise_timing", self.noise_timing, NOISE_TIMINGS)
+        if self.steps % self.train_freq:
+            raise ValueError(f"steps must be a multiple of train_freq ({self.train_freq}), got {self.steps}")
+        if self.learning_starts >= self.steps:
+            raise ValueError(f"learning_starts must be < steps ({self.steps}), got {self.learning_starts}")
+        if self.curve_points > self.steps:
+            raise ValueError(f"curve_points must be <= steps ({self.steps}), got {self.curve_points}")
+
+    @property
+    def hidden(self) -> tuple[int, ...]:
+        return (self.net_width,) * self.net_depth
+
+    @property
+    def n_updates(self) -> int:
+        """Gradient steps of the run (SB3: after every ``train_freq`` steps once past ``learning_starts``)."""
+        blocks = self.steps // self.train_freq
+        first = self.learning_starts // self.train_freq  # blocks k with (k + 1) * train_freq <= learning_starts
+        return (blocks - first) * self.gradient_steps
+
+    def learned_transitions(self) -> int:
+        """What ASRN's K counts over the run: replayed samples (``"replay"``) or transitions stored
+        after ``learning_starts`` (``"store"``)."""
+        if self.noise_timing == "store":
+            return self.steps - self.learning_starts
+        return self.n_updates * self.batch_size
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class TrainOutput(NamedTuple):
+    """What a run returns; every leaf has a leading seed axis ``N``."""
+
+    params: Any
+    """The final Q-network parameters."""
+    scheme: Any
+    """The final ``SchemeState`` (``None`` without a scheme)."""
+    episode_returns: jax.Array
+    """f32[N, curve_points]: mean return of the episodes that ended in each stretch (nan: none)."""
+    td_boring: jax.Array
+    """f32[N, curve_points]: mean TD loss ``|y' - Q(s,a)|`` (with the reward learned from) of the
+    learned transitions with the boring action, per stretch (nan: none, or not the deep bandit)."""
+    td_interesting: jax.Array
+    """The same for the interesting action."""
+    td_count: jax.Array
+    """i32[N, 2, curve_points]: learned transitions with action 0 / action 1 per stretch."""
+    n_updates: jax.Array
+    """i32[N]: gradient steps made."""
+
+
+class _Carry(NamedTuple):
+    params: jax.Array
+    """The Q-network's parameters as one flat vector (few, large arrays: a fast compile)."""
+    target: jax.Array
+    opt_state: Any
+    buffer: jax.Array
+    """f32[buffer_size, 2 * obs + 3]: one row a transition (obs, next obs, action, reward, terminal)."""
+    obs: jax.Array
+    env_state: Any
+    scheme: Any
+    logs: _nets.Logs
+
+
+def q_network(cfg: DQNConfig, n_actions: int) -> _nets.QNetwork:
+    return _nets.QNetwork(hidden=cfg.hidden, n_actions=n_actions)
+
+
+def _n_actions_of(params: Any) -> int:
+    leaves = jax.tree_util.tree_leaves(params)
+    return int(leaves[-1].shape[-1])  # the last layer's bias
+
+
+def greedy_actions(cfg: DQNConfig, params: Any, obs: jax.Array) -> jax.Array:
+    """The greedy action (argmax of Q) of one seed's ``params`` for every row of ``obs`` [..., obs]."""
+    net = q_network(cfg, _n_actions_of(params))
+    return jnp.argmax(net.apply(params, jnp.asarray(obs, jnp.float32)), axis=-1).astype(jnp.int32)
+
+
+def epsilon(cfg: DQNConfig, t: jax.Array) -> jax.Array:
+    """SB3's linear exploration schedule at env step ``t`` (0-based: the progress of ``t`` steps done)."""
+    done = jnp.asarray(t, jnp.float32) / cfg.steps
+    start, end = cfg.exploration_initial_eps, cfg.exploration_final_eps
+    return jnp.where(done > cfg.exploration_fraction, end, start + done * (end - start) / cfg.exploration_fraction)
+
+
+def make_train(
+    cfg: DQNConfig,
+    env: Any,
+    env_params: Any,
+    scheme: Any | None = None,
+    *,
+    compiler_options: dict[str, Any] | None = None,
+):
+    """The jitted ``train(keys [N], noise: NoiseParams with leaves f32[N]) -> TrainOutput``.
+
+    ``scheme`` is an ``asrn.jax.scheme.SchemeParams`` (static; ``None``: no ASRN at all, the
+    plain DQN). The condition (none / asrn / uniform / a dose) is the ``noise`` argument, one value
+    per seed, so one compile serves every condition; with ``scheme=None`` it is ignored.
+    ``compiler_options`` go to :func:`jax.jit` (XLA options, e.g. a lower
+    ``xla_backend_optimization_level`` for a faster compile of a short run).
+    """
+    if not isinstance(cfg, DQNConfig):
+        raise ValueError(f"cfg must be a DQNConfig, got {type(cfg).__name__}")
+    sch = None
+    if scheme is not None:
+        from asrn.jax import scheme as sch
+
+        if not isinstance(scheme, sch.SchemeParams):
+            raise ValueError(f"scheme must be an asrn.jax.scheme.SchemeParams or None, got {type(scheme).__name__}")
+    n_act = _nets.n_actions(env, env_params)
+    obs_dim = _nets.obs_size(env, env_params)
+    net = q_network(cfg, n_act)
+    _, unravel = ravel_pytree(net.init(jax.random.key(0), jnp.zeros((obs_dim,), jnp.float32)))
+    tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate, eps=1e-8))
+    bandit = _nets.is_deep_bandit(env)
+    store_noise = sch is not None and cfg.noise_timing == "store"
+    replay_noise = sch is not None and cfg.noise_timing == "replay"
+    points, tf, batch = cfg.curve_points, cfg.train_freq, cfg.batch_size
+    n_blocks = cfg.steps // tf
+    first_update = cfg.learning_starts // tf  # the block of the first gradient step
+    targets_at = cfg.target_update_interval
+
+    def q_values(flat: jax.Array, obs: jax.Array) -> jax.Array:
+        return net.apply(unravel(flat), obs)
+
+    def q_taken(flat: jax.Array, obs: jax.Array, action: jax.Array) -> jax.Array:
+        return jnp.take_along_axis(q_values(flat, obs), action[..., None], axis=-1)[..., 0]
+
+    def td_target(target: jax.Array, reward, next_obs, terminal) -> jax.Array:
+        return reward + (1.0 - terminal) * cfg.gamma * jnp.max(q_values(target, next_obs), axis=-1)
+
+    def env_step(carry: _Carry, t: jax.Array, u_eps, u_act, k_step, k_noise, noise) -> _Carry:
+        greedy = jnp.argmax(q_values(carry.params, carry.obs)).astype(jnp.int32)
+        random_action = jnp.minimum((u_act * n_act).astype(jnp.int32), n_act - 1)
+        explore = (t < cfg.learning_starts) | (u_eps < epsilon(cfg, t))
+        action = jnp.where(explore, random_action, greedy)
+        st = _nets.env_step(env, k_step, carry.env_state, action, env_params)
+        terminal = st.terminated.astype(jnp.float32)
+        reward, scheme_state = st.reward, carry.scheme
+        if store_noise:
+
+            def noised(state):
+                q = q_taken(carry.params, carry.obs, action)
+                y = td_target(carry.target, st.reward, st.final_obs, terminal)
+                v = jnp.abs(y - q)[None]
+                state, r_used = sch.apply(scheme, state, v, st.reward[None], jax.random.fold_in(k_noise, t), noise)
+                return state, r_used[0]
+
+            scheme_state, reward = jax.lax.cond(
+                t >= cfg.learning_starts, noised, lambda state: (state, st.reward), scheme_state
+            )
+        row = jnp.concatenate([carry.obs, st.final_obs, jnp.stack([action.astype(jnp.float32), reward, terminal])])
+        buffer = jax.lax.dynamic_update_slice(carry.buffer, row[None], (t % cfg.buffer_size, 0))
+        done = st.terminated | st.truncated
+        logs = _nets.log_episode(carry.logs, _nets.stretch(t, cfg.steps, points), st.reward, done)
+        return carry._replace(buffer=buffer, obs=st.obs, env_state=st.state, scheme=scheme_state, logs=logs)
+
+    def gradient_step(carry: _Carry, u: jax.Array, n_stored: jax.Array, k_sample, k_noise, noise, k_log) -> _Carry:
+        high = jnp.minimum(n_stored, cfg.buffer_size)
+        rows = carry.buffer[jax.random.randint(jax.random.fold_in(k_sample, u), (batch,), 0, high)]
+        obs, next_obs = rows[:, :obs_dim], rows[:, obs_dim : 2 * obs_dim]
+        action, reward, terminal = rows[:, -3].astype(jnp.int32), rows[:, -2], rows[:, -1]
+        y = td_target(carry.target, reward, next_obs, terminal)
+        # One forward pass gives both v = |y - Q(s, a)| (before the update) and the loss's gradient.
+        q, pullback = jax.vjp(lambda flat: q_taken(flat, obs, action), carry.params)
+        scheme_state = carry.scheme
+        if replay_noise:
+            scheme_state, r_used = sch.apply(
+                scheme, scheme_state, jnp.abs(y - q), reward, jax.random.fold_in(k_noise, u), noise
+            )
+            y = y + (r_used - reward)
+        # d/dq of mean(huber(q - y)), delta 1 (torch's smooth_l1_loss): clip(q - y, -1, 1) / batch.
+        (grads,) = pullback(jnp.clip(q - y, -1.0, 1.0) / batch)
+        updates, opt_state = tx.update(grads, carry.opt_state, carry.params)
+        params = optax.apply_updates(carry.params, updates)
+        logs = _nets.log_td(carry.logs, k_log, jnp.abs(y - q), action)
+        return carry._replace(params=params, opt_state=opt_state, scheme=scheme_state, logs=logs)
+
+    def train_one(key: jax.Array, noise: Any) -> TrainOutput:
+        k_env, k_agent, k_noise = seeding.split_streams(key)
+        k_init, k_act, k_sample = jax.random.split(k_agent, 3)
+        k_reset, k_env = jax.random.split(k_env)
+        obs, env_state = env.reset(k_reset, env_params)
+        obs = _nets.flat_obs(obs)
+        params, _ = ravel_pytree(net.init(k_init, jnp.zeros((obs_dim,), jnp.float32)))
+        carry = _Carry(
+            params=params,
+            target=params,
+            opt_state=tx.init(params),
+            buffer=jnp.zeros((cfg.buffer_size, 2 * obs_dim + 3), jnp.float32),
+            obs=obs,
+            env_state=env_state,
+            scheme=None if sch is None else sch.init(scheme),
+            logs=_nets.init_logs(points),
+        )
+
+        def block(carry: _Carry, k: jax.Array):
+            # The block's random numbers at once: exploration draws and the env steps' keys.
+            u = jax.random.uniform(jax.random.fold_in(k_act, k), (2, tf))
+            k_steps = jax.random.split(jax.random.fold_in(k_env, k), tf)
+
+            def one(c: _Carry, j: jax.Array):
+                return env_step(c, k * tf + j, u[0, j], u[1, j], k_steps[j], k_noise, noise), None
+
+            carry, _ = jax.lax.scan(one, carry, jnp.arange(tf))
+            n = (k + 1) * tf  # env steps taken, as SB3's num_timesteps when it trains
+            # SB3 copies the target after every target_update_interval-th step; the parameters do
+            # not change inside a block, so the copy at the block's end is the same copy.
+            copy = n // targets_at > (n - tf) // targets_at
+            carry = carry._replace(target=jnp.where(copy, carry.params, carry.target))
+
+            def learn(carry: _Carry) -> _Carry:
+                k_log = _nets.stretch(n - 1, cfg.steps, points)
+                for g in range(cfg.gradient_steps):
+                    carry = gradient_step(
+                        carry, (k - first_update) * cfg.gradient_steps + g, n, k_sample, k_noise, noise, k_log
+                    )
+                return carry
+
+            return jax.lax.cond(n > cfg.learning_starts, learn, lambda c: c, carry), None
+
+        carry, _ = jax.lax.scan(block, carry, jnp.arange(n_blocks))
+        logs = carry.logs
+        td = _nets.mean_or_nan(logs.td_sum, logs.td_count)
+        if not bandit:
+            td = jnp.full_like(td, jnp.nan)
+        return TrainOutput(
+            params=unravel(carry.params),
+            scheme=carry.scheme,
+            episode_returns=_nets.mean_or_nan(logs.return_sum, logs.return_count),
+            td_boring=td[0],
+            td_interesting=td[1],
+            td_count=logs.td_count,
+            n_updates=jnp.asarray(cfg.n_updates, jnp.int32),
+        )
+
+    batched = jax.jit(jax.vmap(train_one), compiler_options=compiler_options)
+
+    def train(keys: jax.Array, noise: Any) -> TrainOutput:
+        n = int(jnp.shape(keys)[0]) if jnp.ndim(keys) == 1 else -1
+        if n < 1:
+            raise ValueError(f"keys must be a 1-D array of keys (one per seed), got shape {jnp.shape(keys)}")
+        _nets.check_noise(noise, n)
+        return batched(keys, noise)
+
+    train.jitted = batched  # type: ignore[attr-defined]
+    return train
+
+
+__all__ = ["NOISE_TIMINGS", "DQNConfig", "TrainOutput", "epsilon", "greedy_actions", "make_train", "q_network"]
