@@ -127,6 +127,14 @@ class DeepBandit(environment.Environment[DeepBanditState, DeepBanditParams]):
         super().__init__()
         self._params = make_params(**kwargs)
 
+    # Stateless, so two envs with the same defaults are interchangeable: equal and hashed alike,
+    # a function compiled with one as a static argument serves the other (no recompile).
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other._params == self._params
+
+    def __hash__(self) -> int:
+        return hash((type(self), self._params))
+
     @property
     def default_params(self) -> DeepBanditParams:
         return self._params
