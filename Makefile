@@ -20,7 +20,7 @@ $(VENV)/.core: pyproject.toml | $(BIN)/python
 # installed before the deep extra, so that no CUDA build is pulled in.
 $(VENV)/.dev: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install torch==2.13.0
-	$(BIN)/pip install -e ".[deep,ray,dev]"
+	$(BIN)/pip install -e ".[deep,ray,dev,jax]"
 	touch $@
 
 # The site's builder (mkdocs, Material, mkdocstrings, latex2mathml for the maths); it reads the

@@ -17,7 +17,7 @@ import asrn
 from asrn.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("torch", "stable_baselines3", "ray", "highway_env", "matplotlib")
+HEAVY = ("torch", "stable_baselines3", "ray", "highway_env", "matplotlib", "jax", "flax", "optax", "gymnax")
 
 
 def _python(*args: str, check: bool = False) -> subprocess.CompletedProcess:
@@ -33,6 +33,16 @@ def test_import_asrn_registers_the_gymnasium_ids_and_stays_light():
     )
     out = _python("-c", code, check=True).stdout.splitlines()
     assert out == ["0.0 10.0", ""]
+
+
+def test_the_command_lines_help_stays_light_with_the_jax_engine_wired_in():
+    code = (
+        "import contextlib, io, sys, asrn.cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    asrn.cli.main(['consultant', '--help'])\n"
+        f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    )
+    assert _python("-c", code, check=True).stdout.splitlines() == [""]
 
 
 def test_every_registered_env_id_is_made_after_import_asrn():
