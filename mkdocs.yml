@@ -53,6 +53,7 @@ nav:
       - The scheme: api/scheme.md
       - Environments: api/envs.md
       - Learners: api/learners.md
+      - The JAX engine: api/jax.md
       - Experiments: api/experiments.md
       - Sweeps: api/sweeps.md
       - Statistics: api/stats.md

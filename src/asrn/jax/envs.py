@@ -1,4 +1,4 @@
-"""The deep broken-armed bandit in JAX, with gymnax's interface, so that it ``vmap``\\ s over seeds.
+"""The deep broken-armed bandit in JAX, with gymnax's interface, so that ``vmap`` maps it over seeds.
 
 The same definition as :class:`asrn.envs.deep_bandit.DeepBanditEnv` (SPEC 4): every step shows a
 fresh feature vector drawn uniformly from ``[-1, 1]^n_features`` that says nothing about the
@@ -43,7 +43,7 @@ class DeepBanditParams:
     """The env's parameters, the arguments of :class:`asrn.envs.deep_bandit.DeepBanditEnv`.
 
     ``n_features`` fixes the observation's shape, so it is static (not a traced leaf); the others
-    are leaves and may be ``vmap``\\ ped. Built checked by :func:`make_params` or
+    are leaves, which ``vmap`` may map over. Built checked by :func:`make_params` or
     :class:`DeepBandit`; ``params.replace(...)`` is not checked.
     """
 

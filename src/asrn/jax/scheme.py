@@ -1,7 +1,7 @@
 """ASRN as pure JAX: immutable state, pure functions, an explicit key (SPEC sections 1 and 10).
 
 The same scheme as :class:`asrn.scheme.ASRN` (paper eqs. 1-4), written so that a whole training
-run, with its scheme, compiles under one ``jit`` and ``vmap``\\ s over seeds and conditions:
+run, with its scheme, compiles under one ``jit`` and maps over seeds and conditions with ``vmap``:
 
 - the state is data (:class:`SchemeState`): a calibration buffer of fixed size ``K``, integer
   counters, the fitted edges and per-bin noise, nothing that changes shape;
@@ -104,7 +104,7 @@ class SchemeParams:
 
 
 class SchemeState(NamedTuple):
-    """One scheme's state: arrays only, so that it ``vmap``\\ s and rides in a ``lax.scan`` carry."""
+    """One scheme's state: arrays only, so that ``vmap`` maps it and a ``lax.scan`` carries it."""
 
     v_buf: jax.Array
     """f32[K]: the current calibration's update magnitudes, in arrival order."""
