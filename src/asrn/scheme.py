@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import numbers
 import os
+import warnings
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -490,6 +491,7 @@ class ASRN:
         self._since_fit = 0
         if cfg.refit != "window":
             self._v, self._r = [], []
+        _warn_if_no_noise(cfg, self._fit.N, self._fit.S, stacklevel=5)  # the caller of the scheme
 
     # -- persistence -------------------------------------------------------------------------
 
@@ -642,6 +644,23 @@ class ASRNBatch:
         self._since_fit = 0
         if cfg.refit != "window":
             self._count = 0
+        _warn_if_no_noise(cfg, self.fitted.N, self.fitted.S, stacklevel=4)
+
+
+class NoNoiseWarning(UserWarning):
+    """ASRN's fit adds no noise: every bin's rewards have the same spread, so every ``N_b = 0``."""
+
+
+def _warn_if_no_noise(cfg: ASRNConfig, N: np.ndarray, S: np.ndarray, stacklevel: int) -> None:
+    # For a batch, only when no agent's fit adds noise.
+    if cfg.uniform_sigma is None and not np.any(N > 0):
+        warnings.warn(
+            f"ASRN adds no noise: every bin's rewards have the same spread (S_max = {float(np.max(S)):.3g}), so "
+            "every N_b = 0 and the rewards pass unchanged. ASRN acts where rewards differ in spread across "
+            "bins of v (a constant reward, as on CartPole, never does)",
+            NoNoiseWarning,
+            stacklevel=stacklevel,
+        )
 
 
 # --------------------------------------------------------------------------------------------
