@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from asrn._validate import available_memory
+from asrn import _validate
 from asrn.envs.bandit import BanditArms
 from asrn.experiments.bandit.sweep import BanditParams, run_bandit
 from asrn.learners.fast import simulate
@@ -68,30 +68,34 @@ def test_a_sweep_fails_the_overflowing_units_on_both_engines(tmp_path):
 
 
 # -- memory: every entry point estimates before it allocates ------------------------------------
+# The machine is made to look small (70 MiB available), so that the runs refused stay small too:
+# should a check go missing, the run that follows allocates a few hundred MB at most.
+
+SMALL = 70 * 2**20
 
 
-def _too_many_agents() -> int:
-    avail = available_memory()
-    assert avail is not None
-    return int(avail // 8)  # more than the available bytes / 8: records alone would not fit
+@pytest.fixture
+def small_machine(monkeypatch):
+    monkeypatch.setattr(_validate, "available_memory", lambda: SMALL)
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-def test_runs_that_cannot_fit_in_memory_are_refused_before_allocating(engine):
-    n = _too_many_agents()
+def test_runs_that_cannot_fit_in_memory_are_refused_before_allocating(engine, small_machine):
+    # 200000 agents x 50 pulls of 8-byte records: 80 MB, more than 90% of 70 MiB.
     record = "trace" if engine == "fast" else ("reward",)
-    with pytest.raises(ValueError, match=r"needs about .* of memory, but .* is available"):
-        _run(engine, BanditArms(), n, 1000, record=record)
+    with pytest.raises(ValueError, match=r"needs about .* of memory, but 70\.0 MiB is available"):
+        _run(engine, BanditArms(), 200_000, 50, record=record)
     # Even with nothing recorded, the agents' own state must fit.
     record = "final" if engine == "fast" else ()
     with pytest.raises(ValueError, match=r"needs about .* of memory"):
         _run(engine, BanditArms(), 10**15, 10, record=record)
 
 
-def test_run_tabular_with_asrn_counts_the_calibration_buffers():
-    n = _too_many_agents() // 200  # the agents' state fits, 100 pairs of 8-byte buffers each do not
+def test_run_tabular_with_asrn_counts_the_calibration_buffers(small_machine):
+    # 100000 agents: their state (~18 MB) fits, their 100 calibration pairs each (160 MB) do not.
     with pytest.raises(ValueError, match=r"needs about .* of memory"):
-        run_tabular(TabularConfig(), BanditArms(), n, 100, asrn=ASRNConfig(calibration=100), record=())
+        run_tabular(TabularConfig(), BanditArms(), 100_000, 5, asrn=ASRNConfig(calibration=100), record=())
+    assert run_tabular(TabularConfig(), BanditArms(), 100_000, 5, record=()).q_final.shape == (100_000, 2)
 
 
 def test_demo_with_a_huge_agent_count_fails_with_one_line(capsys):
