@@ -117,9 +117,9 @@ def test_probe_docstring_spec_is_a_valid_sweep(tmp_path):
 
 
 def test_fig2_parameters_have_one_definition():
+    from asrn.envs.bandit import FIG2
     from asrn.experiments import demo
     from asrn.experiments.bandit.config import REFERENCE
-    from asrn.experiments.bandit.fig2 import FIG2
     from asrn.experiments.bandit.sweep import BanditParams
     from asrn.learners.tabular import TabularConfig
 
@@ -133,10 +133,13 @@ def test_fig2_parameters_have_one_definition():
     assert (REFERENCE.fig2.agents, REFERENCE.fig2.pulls, REFERENCE.fig2.box) == (FIG2.agents, FIG2.pulls, FIG2.box)
     assert REFERENCE.fig2.asrn.calibration == FIG2.calibration(FIG2.pulls) == 1000
     assert demo.run_demo.__defaults__[1] == FIG2.pulls
-    # The leaf imports nothing of the package.
-    tree = ast.parse((ROOT / "src/asrn/experiments/bandit/fig2.py").read_text())
-    imported = [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
-    assert all(not (m or "").startswith("asrn") for m in imported)
+    # They live with the bandit env (tests/envs/test_layering.py: no arrow back up); the old
+    # module's name is an alias of the same object.
+    with pytest.warns(DeprecationWarning):
+        import asrn.experiments.bandit.fig2 as old
+
+        old._warned.clear()
+        assert old.FIG2 is FIG2
     assert [f.name for f in fields(FIG2)][:4] == list(arms)
 
 
