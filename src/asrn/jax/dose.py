@@ -83,6 +83,9 @@ CROSS_VARIANTS = (("none", "asrn", 0.0), ("asrn", "asrn", 1.0), ("uniform-matche
 """The SB3 engine's variants and the study's (condition, amount) that is the same treatment."""
 SUCCESS = "the final greedy policy picks the interesting choice on more than half of 1000 fresh observations"
 N_RESAMPLES = 10000
+POI_RESAMPLES = 2000
+"""Resamples of the probability of improvement's interval: each compares every pair of seeds
+(200 x 200 per resample), so 2000 keep the summary of a 200-seed study to seconds."""
 
 
 def run_dose_response(
@@ -243,7 +246,9 @@ def _difference(asrn: list[dict[str, str]], uniform: list[dict[str, str]]) -> di
         "n_pairs": len(common),
         "success_fraction": success.to_dict(),
         "score_iqm": score.to_dict(),
-        "probability_of_improvement": probability_of_improvement(sa, su, n_resamples=N_RESAMPLES).to_dict(),
+        "probability_of_improvement": probability_of_improvement(
+            sa, su, n_resamples=POI_RESAMPLES, batch=100
+        ).to_dict(),
         "verdict": _verdict(success.to_dict(), "success"),
         "score_verdict": _verdict(score.to_dict(), "score IQM"),
     }
@@ -265,7 +270,7 @@ def summarise(table: list[dict[str, str]], record: dict[str, Any]) -> dict[str, 
         "score": "per seed: fraction of fresh observations on which the final greedy policy picks the "
         "interesting choice",
         "intervals": "95%: Wilson (success fraction), stratified bootstrap (score IQM), paired bootstrap over "
-        "seeds (asrn - uniform), stratified bootstrap (probability of improvement)",
+        "seeds (asrn - uniform), stratified bootstrap with 2000 resamples (probability of improvement)",
         "amounts": record["amounts"],
         "algos": {},
     }
