@@ -40,7 +40,9 @@ def bandit(arms: int):
 def fast_rate(arms, agents: int, pulls: int, asrn: ASRNConfig | None, repeats: int = 3) -> tuple[float, float]:
     """Best of ``repeats`` runs (summary mode, as fig 2 and 3 run): agent-steps per wall second,
     and per CPU second of this process times the thread count (the rate on an idle machine)."""
+    start = time.perf_counter()
     simulate(LEARNER, arms, 8, 200, asrn=asrn, record="summary")  # compile, or load the cache
+    print(f"  (first call, ASRN {'on' if asrn else 'off'}: {time.perf_counter() - start:.1f} s: compile or cache load)")
     best, best_cpu = float("inf"), float("inf")
     for r in range(repeats):
         start, cpu = time.perf_counter(), time.process_time()
@@ -97,6 +99,10 @@ def main() -> None:
     print(
         f"  compiled, ASRN on:  {on / 1e6:8.1f} M agent-steps/s wall (target >= {targets[1]}); "
         f"{on_cpu / 1e6:.1f} M per CPU-second x {threads} threads"
+    )
+    print(
+        f"  ASRN on / off: {on / off:.2f} wall, {on_cpu / off_cpu:.2f} per CPU-second (target >= 0.50, "
+        "measured in this one run)"
     )
 
     py_agents, py_pulls = 4, 2500

@@ -49,7 +49,7 @@ def test_each_study_writes_its_files_with_the_stated_schema(smoke, study):
 
 def test_the_report_names_every_study(smoke):
     text = (smoke / "report.md").read_text()
-    for study in STUDIES:
+    for study in (*STUDIES, "rebooted"):
         assert f"## {study}" in text and f"{study}/{study}.png" in text
     assert (smoke / "report.html").stat().st_size > 10_000  # figures embedded
 
@@ -90,3 +90,83 @@ def test_the_karmed_sweep_experiment_runs_a_unit():
     assert exp.run(params, 0) == row
     with pytest.raises(ValueError, match="swap"):
         exp.make_params({"boring_arms": 3, "scenario": "swap"})
+
+
+# Each run of the three studies at smoke scale, 40 agents, seed 3: (agents on the best arm at the end,
+# mean regret per pull to 4 decimals), as the simulator gave them before the rebooted options (the
+# learner's epsilon floor and reboot actions, the study) were added: those options leave them alone.
+BEFORE_REBOOTS = {
+    "many-boring": [(27, 0.4033), (32, 0.4048), (29, 0.5374), (22, 0.6541), (26, 0.6699), (14, 0.771)],
+    "long-games": [
+        (28, 0.3826),
+        (30, 0.4013),
+        (0, 0.7889),
+        (32, 0.2958),
+        (29, 0.3187),
+        (9, 0.5698),
+        (0, 0.9779),
+        (34, 0.2593),
+        (32, 0.2074),
+        (9, 0.6139),
+    ],
+    "changing": [(39, 0.3473), (33, 0.4029), (29, 0.4122), (31, 0.3982), (29, 0.3478), (24, 0.3675), (27, 0.3631)]
+    + [(29, 0.3428)],
+}
+
+
+@pytest.mark.parametrize("study", STUDIES)
+def test_the_default_conditions_of_the_other_studies_are_unchanged(smoke, study):
+    summary = json.loads((smoke / study / "summary.json").read_text())
+    got = [(round(r["fraction_best"]["value"] * 40), round(r["regret"], 4)) for r in summary["rows"]]
+    assert got == BEFORE_REBOOTS[study]
+    learner = summary["learner"]
+    assert learner["epsilon_min"] == 0.0 and learner["reboot_epsilon"] is False and learner["reboot_alpha"] == 1.0
+    for run in study_runs(study, smoke=True):
+        assert run.strategy.asrn is None or run.strategy.asrn.n_bins == 10
+
+
+def test_rebooted_writes_agents_summary_curves_and_figure(smoke):
+    from asrn.experiments.studies.rebooted import AGENT_FIELDS, CONDITIONS
+
+    folder = smoke / "rebooted"
+    for name in ("agents.csv", "curves.csv", "summary.json", "rebooted.png", "rebooted.pdf"):
+        assert (folder / name).is_file() and (folder / name).stat().st_size > 0
+    with open(folder / "agents.csv", newline="") as fh:
+        reader = csv.DictReader(fh)
+        assert reader.fieldnames == AGENT_FIELDS == ["condition", "pulls", "agent", "good_share", "gain"]
+        rows = list(reader)
+    assert len(rows) == 40 * len(CONDITIONS)
+    assert [r["condition"] for r in rows[::40]] == list(CONDITIONS)
+    assert all(0.0 <= float(r["good_share"]) <= 1.0 and int(r["pulls"]) == 10**4 for r in rows)
+    # Each good share is a count of pulls out of T.
+    assert all(float(r["good_share"]) * 10**4 == pytest.approx(round(float(r["good_share"]) * 10**4)) for r in rows)
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["pulls"] == 10**4 and summary["agents"] == 40 and summary["seed"] == 3
+    assert [r["condition"] for r in summary["rows"]] == list(CONDITIONS)
+    for row in summary["rows"]:
+        mine = [r for r in rows if r["condition"] == row["condition"]]
+        for key in ("good_share", "gain"):
+            est = row[key]
+            values = [float(r[key]) for r in mine]
+            assert est["value"] == pytest.approx(sum(values) / len(values))
+            assert est["low"] <= est["value"] <= est["high"]
+            groups = est["groups_of_10"]
+            assert groups["groups"] == 4 and groups["low"] <= groups["high"]
+        assert 0.0 <= row["good_share"]["low"] and row["good_share"]["high"] <= 1.0
+        assert row["reboots"] == ([2000, 4000, 6000, 8000] if row["condition"].startswith("rasrn") else [])
+    pure = next(r for r in summary["rows"] if r["condition"] == "pure")
+    assert pure["epsilon"] == 0.0 and not pure["asrn"]
+    text = (smoke / "report.md").read_text()
+    assert "## rebooted" in text and "rebooted/rebooted.png" in text
+
+
+def test_rebooted_options_and_bad_pulls(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["study", "rebooted", "--agents", "20", "--pulls", "500", "--seed", "1", "--out", str(out)]) == 0
+    summary = json.loads((out / "rebooted" / "summary.json").read_text())
+    assert summary["pulls"] == 500 and summary["agents"] == 20
+    assert {r["period"] for r in summary["rows"] if r["condition"].startswith("rasrn")} == {100}
+    assert not (out / "many-boring").exists()
+    assert main(["study", "rebooted", "--pulls", "50", "--out", str(tmp_path / "bad")]) == 2
+    assert "--pulls" in capsys.readouterr().err
+    assert main(["study", "rebooted", "--pulls", "1e6", "--out", str(tmp_path / "bad")]) == 2

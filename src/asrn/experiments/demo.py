@@ -36,13 +36,19 @@ class DemoResult:
     """Wall time of both runs."""
 
 
-def run_demo(agents: int = 1000, pulls: int = FIG2.pulls, seed: int = 0) -> DemoResult:
-    """Fig 2's bandit with ``agents`` agents of ``pulls`` pulls, without and with ASRN, same seed."""
+def run_demo(agents: int = 1000, pulls: int = FIG2.pulls, seed: int = 0, progress=None) -> DemoResult:
+    """Fig 2's bandit with ``agents`` agents of ``pulls`` pulls, without and with ASRN, same seed.
+
+    ``progress(label, fraction)``, when given, hears each run's outcome as soon as it is known."""
     fig = replace(REFERENCE.fig2, agents=check_int("agents", agents, minimum=1), pulls=check_int("pulls", pulls, 100))
     seed = check_seed(seed)
     start = time.perf_counter()
     plain = run_tabular(fig.learner, fig.arms, fig.agents, fig.pulls, seed=seed, record=())
+    if progress is not None:
+        progress("without ASRN", float(plain.final_prefers_right.mean()))
     noised = run_tabular(fig.learner, fig.arms, fig.agents, fig.pulls, seed=seed, asrn=fig.asrn, record=())
+    if progress is not None:
+        progress("with ASRN", float(noised.final_prefers_right.mean()))
     return DemoResult(
         agents=fig.agents,
         pulls=fig.pulls,
@@ -65,9 +71,14 @@ def register(subparsers) -> None:
 def _main(args) -> int:
     sizes = dict(SMOKE) if args.smoke else {"agents": 1000, "pulls": FIG2.pulls}
     sizes.update({k: v for k, v in (("agents", args.agents), ("pulls", args.pulls)) if v is not None})
-    res = run_demo(sizes["agents"], sizes["pulls"], args.seed)
-    print(f"broken-armed bandit, {res.agents} agents x {res.pulls} pulls (fig 2 parameters)")
-    print(f"  fraction preferring right, without ASRN: {res.fraction_right_without:.3f}")
-    print(f"  fraction preferring right, with ASRN:    {res.fraction_right_with:.3f}")
+    # Each line as soon as it is known: the header at once (bad input refused before), each run's
+    # outcome when it ends.
+    check_int("agents", sizes["agents"], minimum=1), check_int("pulls", sizes["pulls"], 100), check_seed(args.seed)
+    print(f"broken-armed bandit, {sizes['agents']} agents x {sizes['pulls']} pulls (fig 2 parameters)", flush=True)
+
+    def show(label: str, fraction: float) -> None:
+        print(f"  fraction preferring right, {label + ':':13s} {fraction:.3f}", flush=True)
+
+    res = run_demo(sizes["agents"], sizes["pulls"], args.seed, progress=show)
     print(f"  ({res.seconds:.1f} s)")
     return 0

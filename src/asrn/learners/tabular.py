@@ -15,9 +15,12 @@ identical records.
 
 Each pull (SPEC section 2):
 
-1. ``epsilon <- epsilon * epsilon_decay``; with probability ``epsilon`` an arm uniformly at
-   random, else greedy: the highest Q, a tie to the lowest index (two arms: right iff
-   ``Q_right > Q_left``, a tie goes left);
+0. a reboot (only with a ``periodic`` ASRN, when its procedure starts over at this pull's reward,
+   :func:`asrn.learners.reboot.reboot_due`): epsilon back to its start (``reboot_epsilon``) and
+   alpha times ``reboot_alpha`` (SPEC section 9, the follow-up's "rebooted" ASRN);
+1. if ``epsilon > epsilon_min``: ``epsilon <- epsilon * epsilon_decay``; with probability
+   ``epsilon`` an arm uniformly at random, else greedy: the highest Q, a tie to the lowest index
+   (two arms: right iff ``Q_right > Q_left``, a tie goes left);
 2. the arm pays a reward ``r``;
 3. ``v = |alpha * delta|`` with ``delta = r + gamma * B - Q(a)`` from the raw reward, where the
    bootstrap ``B`` is ``Q(a)`` itself (``bootstrap="self"``, the reference program) or
@@ -39,6 +42,7 @@ import numpy as np
 from asrn._validate import check_choice, check_finite_outcome, check_int, check_memory, check_real
 from asrn.envs.bandit import FIG2, RIGHT, BanditArms, VectorBandit
 from asrn.envs.karmed import KArms, as_karms
+from asrn.learners.reboot import reboot_due, reboot_learner
 from asrn.scheme import ASRN, ASRNBatch, ASRNConfig
 
 BOOTSTRAPS = ("self", "max")
@@ -66,6 +70,14 @@ class TabularConfig:
     Normal(0, ``init_scale``^2) per arm."""
     init_scale: float = 1.0
     """Standard deviation of the ``"random"`` initialisation."""
+    epsilon_min: float = 0.0
+    """Floor of the decay: epsilon is decayed only while ``epsilon > epsilon_min`` (the follow-up's
+    0.01; with 0, the reference, it decays at every pull)."""
+    reboot_epsilon: bool = False
+    """At each reboot of a periodic ASRN: epsilon back to its start ``epsilon`` (SPEC section 9)."""
+    reboot_alpha: float = 1.0
+    """At each reboot of a periodic ASRN: alpha multiplied by this factor, in (0, 1] (the follow-up's
+    stepwise decay: 0.5). Reboots need ``refit="periodic"``; with any other scheme they never happen."""
 
     def __post_init__(self) -> None:
         check_real("alpha", self.alpha, low=0.0, high=1.0, low_open=True)
@@ -75,6 +87,15 @@ class TabularConfig:
         check_choice("bootstrap", self.bootstrap, BOOTSTRAPS)
         check_choice("init", self.init, INITS)
         check_real("init_scale", self.init_scale, low=0.0)
+        check_real("epsilon_min", self.epsilon_min, low=0.0, high=1.0)
+        if not isinstance(self.reboot_epsilon, (bool, np.bool_)):
+            raise ValueError(f"reboot_epsilon must be True or False, got {self.reboot_epsilon!r}")
+        check_real("reboot_alpha", self.reboot_alpha, low=0.0, high=1.0, low_open=True)
+
+    @property
+    def reboots(self) -> bool:
+        """Whether a reboot changes anything (epsilon reset, or alpha scaled)."""
+        return bool(self.reboot_epsilon) or self.reboot_alpha != 1.0
 
 
 def optimal_q(config: TabularConfig, arms: BanditArms | KArms) -> np.ndarray:
@@ -177,7 +198,10 @@ def run_tabular(
     eps = config.epsilon
     alpha, gamma = config.alpha, config.gamma
     for t in range(n_pulls):
-        eps *= config.epsilon_decay
+        if scheme is not None and reboot_due(scheme):
+            eps, alpha = reboot_learner(config, eps, alpha)
+        if eps > config.epsilon_min:
+            eps *= config.epsilon_decay
         explore = agent_rng.random(n_agents) < eps
         random_arm = agent_rng.integers(0, k, n_agents)
         greedy = np.argmax(q, axis=1)
@@ -207,7 +231,7 @@ class TabularQAgent:
     >>> agent = TabularQAgent(TabularConfig(), BanditArms(), seed=0)
     >>> record = agent.pull()
     >>> sorted(record)
-    ['arm', 'greedy', 'loss', 'prefers_right', 'q', 'reward']
+    ['alpha', 'arm', 'epsilon', 'greedy', 'learned', 'loss', 'prefers_right', 'q', 'reboot', 'reward']
     """
 
     def __init__(
@@ -222,6 +246,10 @@ class TabularQAgent:
         self.env_rng, self.agent_rng, noise_rng = spawn_streams(seed)
         self.q = initial_q(config, arms, 1, self.agent_rng)[0]
         self.epsilon = config.epsilon
+        self.alpha = config.alpha
+        """The learning rate now (``reboot_alpha`` scales it at each reboot)."""
+        self.learned = float("nan")
+        """The reward the last update learned from (ASRN's, when on)."""
         self.asrn = None if asrn is None else ASRN(asrn, noise_rng)
         spec = as_karms(arms)
         self._k = spec.k
@@ -235,8 +263,17 @@ class TabularQAgent:
         """The greedy arm: the highest Q, a tie to the lowest index."""
         return int(self.q[1] > self.q[0]) if self._k == 2 else int(np.argmax(self.q))
 
+    def reboot(self) -> bool:
+        """At a pull whose reward starts the scheme's procedure over (a reboot), apply the learner's
+        reboot actions; return whether it was one. Called by :meth:`pull` before acting."""
+        if self.asrn is None or not reboot_due(self.asrn):
+            return False
+        self.epsilon, self.alpha = reboot_learner(self.config, self.epsilon, self.alpha)
+        return True
+
     def act(self) -> int:
-        self.epsilon *= self.config.epsilon_decay
+        if self.epsilon > self.config.epsilon_min:
+            self.epsilon *= self.config.epsilon_decay
         explore = self.agent_rng.random() < self.epsilon
         random_arm = int(self.agent_rng.integers(0, self._k))
         return random_arm if explore else self.greedy()
@@ -249,21 +286,26 @@ class TabularQAgent:
 
     def update(self, arm: int, reward: float) -> float:
         """Learn from one reward; return the loss ``|Q_new - Q_old|`` of the update made."""
-        alpha, gamma = self.config.alpha, self.config.gamma
+        alpha, gamma = self.alpha, self.config.gamma
         q_a = float(self.q[arm])
         boot = q_a if self.config.bootstrap == "self" else float(max(self.q))
         rest = gamma * boot - q_a
         if self.asrn is not None:
             reward = self.asrn(abs(alpha * (reward + rest)), reward)
+        self.learned = reward
         step = alpha * (reward + rest)
         self.q[arm] = q_a + step
         return abs(step)
 
     def pull(self) -> dict[str, Any]:
-        """One pull: act, draw the reward, update. Returns the pull's records."""
+        """One pull: reboot (if due), act, draw the reward, update. Returns the pull's records, with
+        the ``epsilon`` and ``alpha`` the pull used, the reward learned from (``learned``: the raw one,
+        or ASRN's) and whether it was a reboot."""
+        rebooted = self.reboot()
         greedy = self.greedy()
         arm = self.act()
         reward = self.draw(arm)
+        eps, alpha = self.epsilon, self.alpha
         loss = self.update(arm, reward)
-        record = {"arm": arm, "reward": reward, "prefers_right": greedy == RIGHT, "loss": loss}
-        return {**record, "greedy": greedy, "q": self.q.copy()}
+        record = {"arm": arm, "reward": reward, "prefers_right": greedy == RIGHT, "loss": loss, "learned": self.learned}
+        return {**record, "greedy": greedy, "q": self.q.copy(), "epsilon": eps, "alpha": alpha, "reboot": rebooted}

@@ -211,6 +211,20 @@ def _runs(names: list[str]) -> list[Run]:
     return [r for r in RUNS.values() if r.name in wanted]
 
 
+def _compile_kernels(names: list[str]) -> None:
+    """Compile (or load from numba's cache) the simulator kernels the runs ``names`` use, and only
+    those, saying so before a compile (:func:`asrn.learners.fast.warm_up`)."""
+    from asrn.learners.fast import warm_up
+
+    wanted = {r.name for r in _runs(names)}
+    if wanted & {"fig1", "fig2+fig3", "fig4"}:
+        warm_up(2, full=True)  # traces and pull windows
+    if "fig5" in wanted:
+        warm_up(2, asrn=False)
+    if "fig5-asrn" in wanted:
+        warm_up(2, asrn=True)
+
+
 def run_figures(
     preset: BanditPreset, names: list[str], out: Path, seed: int, progress: bool = True
 ) -> dict[str, float]:
@@ -219,6 +233,7 @@ def run_figures(
 
     timings: dict[str, float] = {}
     start = time.perf_counter()
+    _compile_kernels(names)  # before the bar: numba's first compile would show as 0% and an ETA of hours
     bar_args = dict(unit="step", unit_scale=True, disable=not progress, desc="reproduce", file=sys.stderr)
     with tqdm(total=total_steps(preset, names), **bar_args) as bar:
         for r in _runs(names):

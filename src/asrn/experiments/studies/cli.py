@@ -1,4 +1,5 @@
-"""``asrn study many-boring|long-games|changing|all --out DIR [--agents N --seed S --smoke --force]``."""
+"""``asrn study many-boring|long-games|changing|rebooted|all --out DIR [--agents N --pulls T --seed S --smoke
+--force]``."""
 
 from __future__ import annotations
 
@@ -9,20 +10,29 @@ from asrn._io import UsageError
 from asrn._validate import check_seed
 from asrn.experiments.studies.config import STUDIES
 
+ALL_STUDIES = (*STUDIES, "rebooted")
+"""Every study ``asrn study all`` runs: the three of SPEC section 6 and the rebooted one (section 9)."""
+
 
 def register(subparsers) -> None:
     """Add ``asrn study`` to the command line."""
     p = subparsers.add_parser(
         "study",
-        help="studies beyond the paper's limits: several boring arms, long games, changing games",
+        help="studies beyond the paper's limits: several boring arms, long games, changing games, rebooted ASRN",
         description=(
             "Run the studies with the compiled simulator and write, per study, DIR/<study>/ (PNG, PDF, "
-            "curves.csv, summary.json), then DIR/report.md and DIR/report.html."
+            "curves.csv, summary.json; rebooted: also agents.csv), then DIR/report.md and DIR/report.html."
         ),
     )
-    p.add_argument("study", choices=[*STUDIES, "all"], help="which study, or all")
+    p.add_argument("study", choices=[*ALL_STUDIES, "all"], help="which study, or all")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--agents", default="1000", metavar="N", help="agents per run (default 1000)")
+    p.add_argument(
+        "--pulls",
+        default=None,
+        metavar="T",
+        help="rebooted study only: pulls per game (default 1000000; --smoke: 10000)",
+    )
     p.add_argument("--seed", default="0", metavar="S", help="root seed, an integer in [0, 2**63) (default 0)")
     p.add_argument("--smoke", action="store_true", help="a seconds-long run: 50 agents, a tenth of the pulls")
     p.add_argument("--force", action="store_true", help="replace the files an earlier asrn run wrote in DIR")
@@ -43,6 +53,20 @@ def _options(args: argparse.Namespace) -> tuple[int, int]:
     return (50 if args.smoke and args.agents == "1000" else agents), seed
 
 
+def _pulls(args: argparse.Namespace) -> int:
+    from asrn.experiments.studies.rebooted import PULLS, SMOKE_PULLS
+
+    if args.pulls is None:
+        return SMOKE_PULLS if args.smoke else PULLS
+    try:
+        pulls = int(args.pulls)
+    except ValueError:
+        raise UsageError(f"--pulls must be an integer >= 250, got {args.pulls!r}") from None
+    if pulls < 250:
+        raise UsageError(f"--pulls must be an integer >= 250 (K = T / 50 must fill the 5 bins), got {pulls}")
+    return pulls
+
+
 def _main(args: argparse.Namespace) -> int:
     from asrn._io import OutputDir, clean_terminal
     from asrn.experiments.studies.plot import plot_study
@@ -50,14 +74,22 @@ def _main(args: argparse.Namespace) -> int:
     from asrn.experiments.studies.run import run_study
 
     agents, seed = _options(args)
-    studies = list(STUDIES) if args.study == "all" else [args.study]
+    pulls = _pulls(args)
+    studies = list(ALL_STUDIES) if args.study == "all" else [args.study]
     owner = OutputDir(args.out, force=args.force)
     names = [f"{s}/{f}" for s in studies for f in ("curves.csv", "summary.json", f"{s}.png", f"{s}.pdf")]
+    names += ["rebooted/agents.csv"] if "rebooted" in studies else []
     owner.claim(*names, "report.md", "report.html")
     start = time.perf_counter()
     figures = {}
     for study in studies:
         print(f"{study}: {agents} agents per run, seed {seed}", flush=True)
+        if study == "rebooted":
+            from asrn.experiments.studies.rebooted import plot_rebooted, run_rebooted
+
+            run_rebooted(owner, agents=agents, pulls=pulls, seed=seed, progress=lambda s: print(s, flush=True))
+            figures[study] = plot_rebooted(owner)
+            continue
         run_study(study, owner, agents=agents, seed=seed, smoke=args.smoke, progress=lambda s: print(s, flush=True))
         figures[study] = plot_study(study, owner)
     md, html = write_studies_report(owner, studies, figures)

@@ -63,6 +63,11 @@ def verdicts(summary: dict[str, Any], study: str) -> list[str]:
 def write_studies_report(owner: OutputDir, studies: list[str], figures: dict[str, list[Path]]) -> tuple[Path, Path]:
     sections = []
     for study in studies:
+        if study == "rebooted":
+            from asrn.experiments.studies.rebooted import report_section
+
+            sections.append(report_section(owner, figures.get(study, [])))
+            continue
         summary = read_json(owner.path / study / "summary.json", what=f"{study} summary")
         text = QUESTIONS[study] + "\n\n" + "\n\n".join(verdicts(summary, study))
         pngs = [p for p in figures.get(study, []) if p.suffix == ".png"]

@@ -8,7 +8,9 @@ from the raw reward (paper eq. 1); with ASRN on, each agent records its own ``(v
 during calibration, fits (paper eqs. 2-3, the same fit as :func:`asrn.scheme.fit`) at the reward
 that follows them, which passes unchanged, and then learns from ``r' ~ Normal(r, N_b^2)`` (paper
 eq. 4), with the refit strategies of :class:`asrn.scheme.ASRNConfig` (``frozen``, ``window``,
-``periodic``); the update is ``Q(a) <- Q(a) + alpha (r' + gamma B - Q(a))`` with ``B = Q(a)``
+``periodic``; with ``periodic``, the learner's reboot actions of SPEC section 9, epsilon reset and
+alpha scaled at each reboot, and the decay floor ``epsilon_min``: :mod:`asrn.learners.reboot`);
+the update is ``Q(a) <- Q(a) + alpha (r' + gamma B - Q(a))`` with ``B = Q(a)``
 (``bootstrap="self"``) or ``max Q`` (``"max"``, paper eq. 5). The arms may switch at given pulls
 and their means drift (:class:`asrn.envs.karmed.KArms`). Recorded per pull: the greedy choice
 *before* the update, the loss ``|Q_new - Q_old|`` of the update made, and, when asked, whether the
@@ -21,6 +23,14 @@ and runs agents in parallel with ``prange``. numba compiles plain Python/numpy c
 reads like the reference learner, needs no C toolchain at install time, and is a maintained,
 pip-installable dependency; compiled kernels are cached on disk, so only the first run pays the
 compile time.
+
+Per agent it also counts the pulls at which the greedy choice was arm 1 and sums the raw rewards
+(:attr:`FastRun.good_share`, :attr:`FastRun.agent_gain`: the follow-up's metrics).
+
+Compilation: one entry kernel per kind of run (two arms or k, ASRN on or off, full records or not),
+so that a command compiles only what it uses; before a compile that numba's cache cannot spare,
+:func:`simulate` says "compiling the simulator once (~N s)" on stderr, and :func:`warm_up` lets a
+command compile before its progress bar starts.
 
 Layout: :mod:`._rng` (per-agent xoshiro256++ streams, ziggurat normals), :mod:`._kernel_fit` (the
 ASRN fit inside the kernel), :mod:`._kernel` (the pull-and-update and the parallel loop over
@@ -38,6 +48,8 @@ the final Q of each agent), never ``agents x pulls``; full per-agent traces only
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -53,7 +65,17 @@ from asrn.learners.fast._rng import fast_normals, root_key
 from asrn.learners.tabular import TabularConfig, optimal_q
 from asrn.scheme import ASRNConfig
 
-__all__ = ["RECORD_MODES", "FastRun", "fast_fit", "fast_normals", "root_key", "set_threads", "simulate"]
+__all__ = [
+    "RECORD_MODES",
+    "FastRun",
+    "announce_compile",
+    "fast_fit",
+    "fast_normals",
+    "root_key",
+    "set_threads",
+    "simulate",
+    "warm_up",
+]
 
 RECORD_MODES = ("final", "summary", "trace")
 """``final``: the last Q of every agent only; ``summary``: plus per-pull aggregates over agents;
@@ -107,12 +129,24 @@ class FastRun:
     """With ``track_best``: ``(bins,)`` summed regret ``mu_best - mu_arm`` of the arms pulled."""
     best_final: np.ndarray | None = None
     """``(agents,)``: each agent's best arm after the last pull (drift makes it differ)."""
+    agent_right: np.ndarray | None = None
+    """``(agents,)`` int: pulls at which the agent's greedy choice before the pull was arm 1 (right)."""
+    agent_gain: np.ndarray | None = None
+    """``(agents,)``: the agent's total raw reward over the game (the follow-up's "gain")."""
     stride: int = 1
     n_pulls: int = 0
 
     @property
     def n_agents(self) -> int:
         return int(self.q_final.shape[0])
+
+    @property
+    def good_share(self) -> np.ndarray:
+        """Per agent: the share of pulls at which its greedy choice before the pull was arm 1 (right),
+        in [0, 1] (SPEC section 9's "good choices")."""
+        if self.agent_right is None:
+            raise ValueError("no per-agent counts in this result")
+        return self.agent_right / self.n_pulls
 
     @property
     def final_prefers_right(self) -> np.ndarray:
@@ -209,6 +243,9 @@ def _pack_learner(config: TabularConfig, q_init: np.ndarray) -> kn.Learner:
         _INITS[config.init],
         config.init_scale,
         q_init,
+        config.epsilon_min,
+        bool(config.reboot_epsilon),
+        config.reboot_alpha,
     )
 
 
@@ -281,12 +318,15 @@ def _records(mode: int, total: int, k: int, n_pulls: int, stride: int, track_bes
         np.empty((*trace, k)),
         win,
         np.zeros((total if win.size else 0, win.shape[0], 4)),
+        np.zeros(total, dtype=np.int64),
+        np.zeros(total),
     )
 
 
 def _results(rec: kn.Records, n_pulls: int) -> FastRun:
     """Block partial sums combined in block order (the same numbers for any thread count)."""
-    common = dict(best_final=rec.best_final, stride=rec.stride, n_pulls=n_pulls)
+    common = dict(best_final=rec.best_final, agent_right=rec.agent_right, agent_gain=rec.agent_gain)
+    common.update(stride=rec.stride, n_pulls=n_pulls)
     if rec.mode == 0:
         return FastRun(rec.q_final, None, None, None, **common)
     sums = [np.zeros(rec.loss_right.shape[1]) for _ in range(3)]
@@ -368,8 +408,11 @@ def simulate(
     # Blocks are handed to threads a few at a time, not in one static share each: on a busy
     # machine a thread that is descheduled then holds up only a few blocks. The partition into
     # blocks, and so every number, stays the same.
+    full = bool(rec.windows.shape[0]) or mode == 2 or packed_arms.drift > 0.0 or bool(track_best)
+    kernel = kn.kernel_for(full, cells[0].k == 2, asrn is not None)
+    announce_compile(kernel)
     with numba.parallel_chunksize(_CHUNK):
-        kn.simulate_kernel(n_pulls, _pack_learner(config, q_init), packed_arms, _pack_scheme(asrn), streams, rec)
+        kernel(n_pulls, _pack_learner(config, q_init), packed_arms, _pack_scheme(asrn), streams, rec)
     check_finite_outcome("simulate", rec.q_final, rec.loss_right, rec.loss_left, asrn=asrn is not None)
     return _results(rec, n_pulls)
 
@@ -377,3 +420,38 @@ def simulate(
 def set_threads(n: int) -> None:
     """Set numba's thread count (results do not depend on it)."""
     numba.set_num_threads(check_int("threads", n, minimum=1))
+
+
+COMPILE_SECONDS = {"off": 6, "on": 12, "full": 20}
+"""About how long numba takes to compile one entry kernel on an idle core (measured: see the README)."""
+
+
+def _cached(kernel) -> bool:
+    """Whether ``kernel`` is compiled in this process, or numba's disk cache holds a build of its
+    current source (the index file newer than the source: what numba itself checks)."""
+    if kernel.overloads:
+        return True
+    try:
+        index = kernel._cache._cache_file._index_path
+        source = kernel.py_func.__code__.co_filename
+        return os.path.getmtime(index) >= os.path.getmtime(source)
+    except (AttributeError, OSError):
+        return False
+
+
+def announce_compile(kernel, stream=None) -> bool:
+    """Say "compiling the simulator once (~N s)" (to stderr) before the first call of ``kernel``
+    when numba has to compile it, not when it loads from the cache; return whether it did."""
+    if _cached(kernel):
+        return False
+    kind = "full" if "full" in kernel.__name__ else "on" if kernel.__name__.endswith("_on") else "off"
+    print(f"compiling the simulator once (~{COMPILE_SECONDS[kind]} s)", file=stream or sys.stderr, flush=True)
+    return True
+
+
+def warm_up(k: int = 2, asrn: bool = True, full: bool = False) -> None:
+    """Compile (or load from the cache) the kernel of runs with ``k`` arms, ASRN on or off and full
+    records or not, with a tiny run: so that a command can compile before its progress bar starts."""
+    arms = KArms(mu=(0.0,) * (k - 1) + (1.0,), sigma=(0.0,) * (k - 1) + (10.0,))
+    scheme = ASRNConfig(calibration=10) if asrn or full else None
+    simulate(TabularConfig(), arms, 1, 20, asrn=scheme, record="trace" if full else "summary")

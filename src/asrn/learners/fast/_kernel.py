@@ -24,6 +24,10 @@ from asrn.learners.fast._rng import normal, seed_agent, uniform
 PLAIN, RECORD, NOISED, NOISED_RECORD = 0, 1, 2, 3
 """Segment kinds: rewards pass unchanged; pass unchanged and are recorded for a fit; are noised;
 are noised and recorded (the moving window)."""
+PADDED_EDGES = 16
+"""With at most this many bins the kernels keep the edges in an array of this length padded with +inf."""
+ANY_KIND = -1
+"""A :func:`_pulls` compiled for every segment kind, read at run time (the ``full`` records)."""
 FROZEN, WINDOW, PERIODIC = 0, 1, 2
 """Refit strategies (:data:`asrn.scheme.REFITS`)."""
 INIT_TABLE, INIT_ZEROS, INIT_RANDOM = 0, 1, 2
@@ -39,6 +43,12 @@ class Learner(NamedTuple):
     init_scale: float
     q_init: np.ndarray
     """``(cells, k)``: the starting Q of every agent of a cell with ``init_mode == INIT_TABLE``."""
+    eps_min: float
+    """Epsilon decays only while above this floor."""
+    reboot_eps: bool
+    """At each reboot of a periodic scheme: epsilon back to ``eps0``."""
+    reboot_alpha: float
+    """At each reboot of a periodic scheme: alpha times this factor."""
 
 
 class Arms(NamedTuple):
@@ -97,6 +107,8 @@ class Records(NamedTuple):
     tr_q: np.ndarray  # (agents, pulls, k)
     windows: np.ndarray  # (W, 2) [start, stop) pull ranges
     win_stats: np.ndarray  # (agents, W, 4): loss sum right, n right, loss sum left, n left
+    agent_right: np.ndarray  # (agents,) int: pulls at which the greedy choice before the pull was arm 1
+    agent_gain: np.ndarray  # (agents,): summed raw reward of the game
 
 
 @njit
@@ -116,33 +128,35 @@ def _row(x, i):
 
 
 @njit
-def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
+def _pulls(full, two, lit_kind, seg, st, lr, rec, buf, edges, noise):
     """Pulls ``t0 .. t1 - 1`` of one segment kind: the one pull-and-update of every phase.
 
     ``seg`` is ``(kind, t0, t1, blk, a, drift, n_bins)``: the segment, the agent's block and local
     index, the arms' drift and the scheme's bins; ``st`` is the agent's state ``(eps, s0, s1, s2,
-    s3, best, best_mu, count)``, returned updated.
+    s3, best, best_mu, count, alpha, n_right, gain)``, returned updated.
 
-    Three flags are compile-time constants (numba compiles one version per combination that
+    Three arguments are compile-time constants (numba compiles one version per combination that
     :func:`_run_agent` calls): ``full`` adds what the common runs do not need (pull windows,
     traces, drift and the best-arm records); ``two`` compiles the two-armed case apart, its Q
-    table and arms in registers; ``plain`` compiles a segment whose rewards pass unchanged (every
-    pull without ASRN) without the scheme's work. Within a segment every other test of ``kind``
-    goes the same way (a predicted branch). Arrays are taken out of the tuples once, before the
-    loop, and the loop calls no function that takes an array: numba would count references to it
-    on every pull.
+    table and arms in registers; ``lit_kind`` is the segment kind itself (a loop of rewards passed
+    unchanged has none of the scheme's work, a noised one does not test whether it records), or
+    :data:`ANY_KIND` (the ``full`` versions: the kind read at run time, a predicted branch). Arrays
+    are taken out of the tuples once, before the loop, and the loop calls no function that takes an
+    array: numba would count references to it on every pull.
     """
     literally(full)
     literally(two)
-    literally(plain)
+    literally(lit_kind)
     kind, t0, t1, blk, a, drift, n_bins = seg
-    eps, s0, s1, s2, s3, best, best_mu, count = st
+    if lit_kind != ANY_KIND:
+        kind = lit_kind
+    eps, s0, s1, s2, s3, best, best_mu, count, alpha, n_good, gain = st
     q, mu, sd, vbuf, rbuf = buf
     k = 2 if two else q.shape[0]
     cap = vbuf.shape[0]
-    alpha, gamma, boot_max, decay = lr.alpha, lr.gamma, lr.boot_max, lr.decay
-    noised = not plain and kind >= NOISED
-    recording = not plain and (kind == RECORD or kind == NOISED_RECORD)
+    gamma, boot_max, decay, eps_min = lr.gamma, lr.boot_max, lr.decay, lr.eps_min
+    noised = kind >= NOISED
+    recording = kind == RECORD or kind == NOISED_RECORD
     mode, stride, track_best = rec.mode, rec.stride, full and rec.track_best
     # The block's rows of the partial sums, indexed below by an unsigned bin: no wraparound of
     # negative indices on every pull.
@@ -154,7 +168,8 @@ def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
     # this takes the array loads off the chain of dependent work from one pull to the next.
     q0, q1, mu0, mu1, sd0, sd1 = q[0], q[1], mu[0], mu[1], sd[0], sd[1]
     for t in range(t0, t1):
-        eps *= decay
+        if eps > eps_min:
+            eps *= decay
         # Act: greedy is the highest Q (ties to the lowest index); one uniform decides both
         # whether to explore and, as u / eps is then uniform on [0, 1), which of k equal parts
         # (counted from the top, which keeps the two-armed draws).
@@ -200,7 +215,16 @@ def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
         # ASRN: record the pair, or learn from r' ~ Normal(r, N_b^2), b the bin of v (eq. 4).
         r_used = r
         if noised:
-            b = bin_of(v, edges, n_bins)
+            if n_bins <= PADDED_EDGES:
+                # The bin rule of bin_of over edges padded with +inf to a fixed length: a loop of
+                # constant trip count that compiles to a few vector compares (a loop of run-time
+                # length took most of ASRN's cost per pull: see the README). The padding is never
+                # <= a finite v, so the bin is the same.
+                b = 0
+                for j in range(1, PADDED_EDGES):
+                    b += edges[j] <= v
+            else:
+                b = bin_of(v, edges, n_bins)
             if noise[b] > 0.0:
                 z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
                 r_used = r + noise[b] * z
@@ -214,6 +238,8 @@ def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
         else:
             q[arm] = q_a + step
         loss = abs(step)
+        n_good += greedy == 1
+        gain += r
         # Records: block partial sums, per-agent window sums, traces.
         if mode >= 1:
             tb = np.uint64(t if stride == 1 else t // stride)
@@ -252,7 +278,7 @@ def _pulls(full, two, plain, seg, st, lr, rec, buf, edges, noise):
             mu0, mu1 = mu[0], mu[1]
     if two:
         q[0], q[1] = q0, q1
-    return eps, s0, s1, s2, s3, best, best_mu, count
+    return eps, s0, s1, s2, s3, best, best_mu, count, alpha, n_good, gain
 
 
 @njit(inline="always")
@@ -321,8 +347,15 @@ def _init_agent(g, cell, lr, seeds, q):
 
 
 @njit
-def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise):
-    """All pulls of agent ``a`` (local index): segments of constant phase and piece."""
+def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, full, two, on):
+    """All pulls of agent ``a`` (local index): segments of constant phase and piece.
+
+    ``full``, ``two`` and ``on`` (ASRN on) are compile-time constants chosen by the entry kernel
+    (:data:`KERNELS`), so that only the variants of :func:`_pulls` a run needs are compiled.
+    """
+    literally(full)
+    literally(two)
+    literally(on)
     q, mu, sd, vbuf, rbuf = buf
     k = q.shape[0]
     g = seeds.agent_offset + a
@@ -332,59 +365,135 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise):
     sd[:] = arms.sigma[cell, 0]
     best = _argmax(mu, k)
     # Explicit integer types keep one signature for every call of _pulls.
-    st = (lr.eps0, s0, s1, s2, s3, np.int64(best), mu[best], np.int64(0))
+    st = (lr.eps0, s0, s1, s2, s3, np.int64(best), mu[best], np.int64(0), lr.alpha, np.int64(0), 0.0)
     n_pieces = arms.starts.shape[0]
-    full = rec.windows.shape[0] > 0 or rec.mode == 2 or arms.drift > 0.0 or rec.track_best
     piece, t = 0, np.int64(0)
     while t < n_pulls:
+        if sc.on and sc.refit == PERIODIC and t > sc.wait and (t - sc.wait) % sc.period == 0:
+            # A reboot: the scheme's procedure starts over at this pull's reward (a segment starts
+            # here), and before the pull's choice the learner resets epsilon and scales alpha.
+            eps = lr.eps0 if lr.reboot_eps else st[0]
+            st = (eps, st[1], st[2], st[3], st[4], st[5], st[6], st[7], st[8] * lr.reboot_alpha, st[9], st[10])
         kind, phase_end, fit_after = _phase(t, n_pulls, sc)
         switch = arms.starts[piece + 1] if piece + 1 < n_pieces else n_pulls
         end = min(phase_end, switch, n_pulls)
         seg = (kind, t, end, blk, a, arms.drift, sc.n_bins)
-        if full and k == 2:
-            st = _pulls(True, True, False, seg, st, lr, rec, buf, edges, noise)
-        elif full:
-            st = _pulls(True, False, False, seg, st, lr, rec, buf, edges, noise)
-        elif kind == PLAIN and k == 2:
-            st = _pulls(False, True, True, seg, st, lr, rec, buf, edges, noise)
-        elif kind == PLAIN:
-            st = _pulls(False, False, True, seg, st, lr, rec, buf, edges, noise)
-        elif k == 2:
-            st = _pulls(False, True, False, seg, st, lr, rec, buf, edges, noise)
+        if full:
+            if two:
+                st = _pulls(True, True, ANY_KIND, seg, st, lr, rec, buf, edges, noise)
+            else:
+                st = _pulls(True, False, ANY_KIND, seg, st, lr, rec, buf, edges, noise)
+        elif not on or kind == PLAIN:
+            if two:
+                st = _pulls(False, True, PLAIN, seg, st, lr, rec, buf, edges, noise)
+            else:
+                st = _pulls(False, False, PLAIN, seg, st, lr, rec, buf, edges, noise)
+        elif two:
+            if kind == NOISED:
+                st = _pulls(False, True, NOISED, seg, st, lr, rec, buf, edges, noise)
+            elif kind == RECORD:
+                st = _pulls(False, True, RECORD, seg, st, lr, rec, buf, edges, noise)
+            else:
+                st = _pulls(False, True, NOISED_RECORD, seg, st, lr, rec, buf, edges, noise)
+        elif kind == NOISED:
+            st = _pulls(False, False, NOISED, seg, st, lr, rec, buf, edges, noise)
+        elif kind == RECORD:
+            st = _pulls(False, False, RECORD, seg, st, lr, rec, buf, edges, noise)
         else:
-            st = _pulls(False, False, False, seg, st, lr, rec, buf, edges, noise)
+            st = _pulls(False, False, NOISED_RECORD, seg, st, lr, rec, buf, edges, noise)
         if fit_after and end == phase_end:
             _fit(vbuf, rbuf, st[7], sc, edges, noise)
             if sc.refit != WINDOW:
-                st = (st[0], st[1], st[2], st[3], st[4], st[5], st[6], np.int64(0))
+                st = (st[0], st[1], st[2], st[3], st[4], st[5], st[6], np.int64(0), st[8], st[9], st[10])
         if end == switch and piece + 1 < n_pieces:
             piece += 1
             mu[:] = arms.mu[cell, piece]
             sd[:] = arms.sigma[cell, piece]
             best = _argmax(mu, k)
-            st = (st[0], st[1], st[2], st[3], st[4], np.int64(best), mu[best], st[7])
+            st = (st[0], st[1], st[2], st[3], st[4], np.int64(best), mu[best], st[7], st[8], st[9], st[10])
         t = end
     rec.q_final[a] = q
     rec.best_final[a] = st[5]
+    rec.agent_right[a] = st[9]
+    rec.agent_gain[a] = st[10]
+
+
+# One entry kernel per combination of the compile-time flags (full records, two arms, ASRN on):
+# a run compiles, or loads from numba's cache, only the one it uses (each compiles in seconds,
+# all of them together took ~25 s on a first run). Their bodies are the same loop over blocks.
 
 
 @njit(parallel=True, cache=True)
-def simulate_kernel(n_pulls, lr, arms, sc, seeds, rec):
-    """Every agent of ``rec.q_final``, in blocks of ``rec.block_size`` run in parallel; each block
-    owns its rows of the partial sums, so the result does not depend on the threads."""
-    n_blocks = (rec.q_final.shape[0] + rec.block_size - 1) // rec.block_size
-    for blk in prange(n_blocks):
-        # The loop index is unsigned inside the parallel region: one integer type for both passes.
-        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec)
+def _kernel_k_off(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_k_on(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, True)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_2_off(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_2_on(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, True)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_k_full(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, False, True)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_2_full(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, True, True)
+
+
+KERNELS = {
+    (False, False, False): _kernel_k_off,
+    (False, False, True): _kernel_k_on,
+    (False, True, False): _kernel_2_off,
+    (False, True, True): _kernel_2_on,
+    (True, False, True): _kernel_k_full,
+    (True, True, True): _kernel_2_full,
+}
+"""``(full, two, on) -> entry kernel``; full records compile with the scheme either way (on)."""
+
+
+def kernel_for(full: bool, two: bool, on: bool):
+    """The entry kernel of a run: every agent of ``rec.q_final``, in blocks of ``rec.block_size``
+    run in parallel; each block owns its rows of the partial sums, so the result does not depend on
+    the threads. ``full``: pull windows, traces, drift or best-arm records; ``two``: two arms;
+    ``on``: ASRN on."""
+    return KERNELS[(bool(full), bool(two), bool(on) or bool(full))]
+
+
+@njit(inline="always")
+def _n_blocks(rec):
+    return (rec.q_final.shape[0] + rec.block_size - 1) // rec.block_size
 
 
 @njit
-def _run_block(blk, n_pulls, lr, arms, sc, seeds, rec):
+def _run_block(blk, n_pulls, lr, arms, sc, seeds, rec, full, two, on):
     """The agents of one block, one after the other, sharing the block's work arrays."""
+    literally(full)
+    literally(two)
+    literally(on)
     k = rec.q_final.shape[1]
     n_agents, bs = rec.q_final.shape[0], rec.block_size
     buf = (np.empty(k), np.empty(k), np.empty(k), np.empty(sc.capacity), np.empty(sc.capacity))
-    edges = np.zeros(sc.n_bins)
+    # The fit writes the first n_bins edges; the rest stay +inf (see PADDED_EDGES).
+    edges = np.full(max(sc.n_bins, PADDED_EDGES), np.inf)
     noise = np.zeros(sc.n_bins)
     for a in range(blk * bs, min((blk + 1) * bs, n_agents)):
-        _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise)
+        _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, full, two, on)
