@@ -4,7 +4,8 @@
   empty folder. A block that includes a file (`--8<-- "examples/x.py"`, the site's snippets)
   runs that file; every script in examples/ is included by some page. A block whose first line
   is a comment containing the word "fragment" is shown, not run. Blocks that import torch or
-  Stable-Baselines3 need the deep extra and are marked so.
+  Stable-Baselines3 need the deep extra and are marked so; blocks that import JAX need the jax
+  extra (skipped without it).
 - An `asrn ...` command in a ```console block (after `$ `) or a bare ``` block is parsed by the
   real parser (asrn.cli.build_parser()): a renamed or removed option fails here.
 """
@@ -24,6 +25,7 @@ from asrn.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[2]
 FENCE = re.compile(r"^```([\w-]*)[^\n]*\n(.*?)^```\s*$", re.S | re.M)
+JAX_IMPORTS = re.compile(r"^\s*(import|from)\s+(jax|flax|optax|gymnax|asrn\.jax)\b", re.M)
 DEEP_IMPORTS = re.compile(
     r"^\s*(import|from)\s+(torch|stable_baselines3|sb3_contrib|highway_env)\b|asrn\.learners import ASRN", re.M
 )
@@ -62,6 +64,7 @@ def python_blocks() -> list:
             if lang != "python" or is_fragment(body):
                 continue
             marks = [pytest.mark.deep] if DEEP_IMPORTS.search(body) else []
+            marks += [pytest.mark.slow] if JAX_IMPORTS.search(body) else []
             name = f"{path.relative_to(ROOT)}:{line}"
             params.append(pytest.param(body, marks=marks, id=name))
     return params
@@ -114,6 +117,8 @@ def test_python_block_runs(body: str, tmp_path: Path):
     if DEEP_IMPORTS.search(body):
         pytest.importorskip("torch")
         pytest.importorskip("stable_baselines3")
+    if JAX_IMPORTS.search(body):
+        pytest.importorskip("jax")
     script = tmp_path / "block.py"
     script.write_text(body, encoding="utf-8")
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONWARNINGS": "default"}
