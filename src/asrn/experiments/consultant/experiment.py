@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from asrn._io import OutputDir, UsageError, read_json
+from asrn._io import OutputDir, UsageError, locked_dir, read_json
 from asrn.experiments.consultant.config import CHOICES, ConsultantConfig, curve_columns
 from asrn.experiments.consultant.report import write_report
 from asrn.experiments.deep import matched_sigma
@@ -54,11 +54,26 @@ def run_consultant(
     """Run (or resume) ``seeds`` seeds from ``seed_start`` of every variant, then write the report.
 
     ``config`` is every run's settings (``matched_sigma`` is measured here). With ``force`` the
-    sweeps an earlier call left in ``out`` are discarded and run anew. Returns the summary.
+    sweeps an earlier call left in ``out`` are discarded and run anew. ``out`` is locked
+    (:func:`asrn._io.locked_dir`) while this runs. Returns the summary.
     """
     variants = _check_variants(config, variants)
     _check_size(variants, seeds)
     outdir = out if isinstance(out, OutputDir) else OutputDir(out, force=True)
+    with locked_dir(outdir.path, command="asrn consultant"):  # one command at a time in the folder
+        return _run_locked(outdir, config, variants, seeds, seed_start, force, workers, progress)
+
+
+def _run_locked(
+    outdir: OutputDir,
+    config: ConsultantConfig,
+    variants: list[str],
+    seeds: int,
+    seed_start: int,
+    force: bool,
+    workers: int,
+    progress: bool,
+) -> dict[str, Any]:
     # Before any run: a file in the way (one asrn did not write) is refused now, not hours later.
     outdir.claim(*OUTPUTS, *([MATCHED_FILE] if MATCHED in variants else []))
     params = _params(config)
