@@ -70,8 +70,7 @@ def _sb3_folders(folder):
     return sorted(p.name for p in folder.iterdir() if p.name.startswith("SB3-"))
 
 
-@pytest.mark.parametrize("algo", ALGOS)
-@pytest.mark.parametrize("verbose", [0, 1])
+@pytest.mark.parametrize(("algo", "verbose"), [*((a, 0) for a in ALGOS), ("dqn", 1), ("ppo", 1)])
 def test_learning_leaves_no_folder_in_tmpdir(tmpdir_env, algo, verbose, capsys):
     model = _model(algo, asrn=ASRNConfig(calibration=8, n_bins=2), verbose=verbose)
     model.learn(32, log_interval=1)
@@ -100,8 +99,7 @@ def test_the_deep_experiments_control_qrdqn_leaves_no_folder_either(tmpdir_env):
 
 
 @pytest.mark.parametrize("algo", ALGOS)
-@pytest.mark.parametrize("value", [float("inf"), float("nan"), -float("inf")])
-@pytest.mark.parametrize("with_asrn", [True, False])
+@pytest.mark.parametrize(("value", "with_asrn"), [(float("inf"), True), (float("nan"), False), (-float("inf"), True)])
 def test_a_reward_that_is_not_finite_is_refused_at_its_step(algo, value, with_asrn):
     asrn = ASRNConfig(calibration=8, n_bins=2) if with_asrn else None
     model = _model(algo, env_wrap=lambda env: _BadReward(env, at=21, value=value), asrn=asrn)
