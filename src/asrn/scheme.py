@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from asrn._io import read_json, write_json_atomic
-from asrn._validate import check_choice, check_finite_array, check_int, check_real
+from asrn._validate import check_choice, check_finite_array, check_int, check_memory, check_real
 
 BINNINGS = ("quantile", "uniform")
 REFITS = ("frozen", "window", "periodic")
@@ -586,6 +586,9 @@ class ASRNBatch:
         self.rng = rng
         self.seen = 0
         capacity = config.window_size if config.refit == "window" else config.calibration
+        # The two buffers, and the fit's copies and sorts of them (the uniform binning's per-bin masks).
+        per_bin = 17 * config.n_bins if config.binning == "uniform" else 0
+        check_memory(float(self.n) * capacity * (16 + 64 + per_bin), f"an ASRNBatch of {self.n} x {capacity} pairs")
         self._v = np.empty((capacity, self.n))
         self._r = np.empty((capacity, self.n))
         self._count = 0

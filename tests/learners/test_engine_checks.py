@@ -128,3 +128,15 @@ def test_well_formed_windows_still_run():
     run = simulate(TabularConfig(), BanditArms(), 4, 100, windows=[(0, 50), (50, 100), (10, 10)])
     assert run.window_stats.shape == (4, 3, 4)
     assert run.window_stats[:, 2].sum() == 0.0
+
+
+def test_the_vectorised_scheme_and_bandit_estimate_their_memory(small_machine):
+    from asrn.envs.karmed import VectorKArmedBandit
+    from asrn.scheme import ASRNBatch
+
+    # 100000 agents x 100 calibration pairs x 2 buffers x 8 bytes: 160 MB.
+    with pytest.raises(ValueError, match=r"ASRNBatch of 100000 .* needs about .* of memory"):
+        ASRNBatch(100_000, ASRNConfig(calibration=100), np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"VectorKArmedBandit of 10000000 .* needs about .* of memory"):
+        VectorKArmedBandit(10_000_000, BanditArms(), np.random.default_rng(0))
+    assert ASRNBatch(1000, ASRNConfig(calibration=100), np.random.default_rng(0)).n == 1000

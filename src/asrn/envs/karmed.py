@@ -21,7 +21,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from asrn._validate import check_int, check_real
+from asrn._validate import check_int, check_memory, check_real
 
 DRIFT_STEP = 0.01
 """The random-walk step of the drifting-means scenario (Sutton and Barto, exercise 2.5)."""
@@ -279,6 +279,10 @@ class VectorKArmedBandit:
     def __init__(self, n_agents: int, arms: Any, rng: np.random.Generator):
         self.n_agents = check_int("n_agents", n_agents, minimum=1)
         self.arms = as_karms(arms)
+        # The copies' means and one pull's temporaries.
+        check_memory(
+            float(self.n_agents) * 8 * (3 * self.arms.k + 4), f"a VectorKArmedBandit of {self.n_agents} copies"
+        )
         self.rng = rng
         self._state = _Arms(self.arms, self.n_agents)
 
