@@ -8,7 +8,7 @@ import io
 from pathlib import Path
 
 from asrn.cli import main
-from asrn.sweep import runner
+from asrn.sweep import backends
 
 PROBE = """
 experiment = "probe"
@@ -26,9 +26,9 @@ def run_in_process(monkeypatch) -> None:
 
     def local(experiment, units, workers, *workdir):
         for unit in units:
-            yield unit, runner.execute_unit(experiment, unit.params, unit.seed, unit.spawn_key, *workdir)
+            yield unit, backends.execute_unit(experiment, unit.params, unit.seed, unit.spawn_key, *workdir)
 
-    monkeypatch.setattr(runner, "_local", local)
+    monkeypatch.setattr(backends, "local", local)
 
 
 def probe_sweep(tmp_path: Path, text: str = PROBE, name: str = "sweep", expect: int = 0) -> Path:

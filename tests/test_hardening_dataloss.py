@@ -17,7 +17,7 @@ import pytest
 
 import asrn._io as aio
 from asrn._io import WRITTEN_LIST, DirLock, OutputDir, UsageError, atomic_write, write_text_atomic
-from asrn.sweep import runner
+from asrn.sweep import store
 from hardening_support import PROBE, cli, error_line, probe_sweep, run_in_process
 
 # --------------------------------------------------------------------------------------------
@@ -123,7 +123,7 @@ def test_disk_full_mid_sweep_keeps_finished_units_and_resumes_to_the_same_table(
     run_in_process(monkeypatch)
     table = (probe_sweep(tmp_path, name="whole") / "results.csv").read_bytes()
     spec = tmp_path / "whole.toml"
-    real = runner._write_unit
+    real = store.write_unit
     written = []
 
     def fill_up(path, record):
@@ -132,13 +132,13 @@ def test_disk_full_mid_sweep_keeps_finished_units_and_resumes_to_the_same_table(
         real(path, record)
         written.append(path)
 
-    monkeypatch.setattr(runner, "_write_unit", fill_up)
+    monkeypatch.setattr(store, "write_unit", fill_up)
     out = tmp_path / "cut"
     code, _, err = cli(["sweep", str(spec), "--out", str(out), "--no-progress"])
     assert code == 1 and "the disk is full; the units finished so far are kept" in error_line(err)
     assert sorted(p.name for p in (out / "units").iterdir()) == sorted(p.name for p in written)
     assert not (out / "results.csv").exists()
-    monkeypatch.setattr(runner, "_write_unit", real)
+    monkeypatch.setattr(store, "write_unit", real)
     code, stdout, err = cli(["sweep", str(spec), "--out", str(out), "--resume", "--no-progress"])
     assert code == 0 and "3 already finished, 3 run" in stdout
     assert (out / "results.csv").read_bytes() == table

@@ -50,10 +50,10 @@ def _nan_result(record):
 
 
 def _other_spec(record):
-    from asrn.sweep.runner import _unit_digest
+    from asrn.sweep.store import unit_digest
 
     record["spec_digest"] = "0" * 64
-    record["digest"] = _unit_digest(record)  # a whole record, but of another sweep
+    record["digest"] = unit_digest(record)  # a whole record, but of another sweep
 
 
 CORRUPTIONS = {
@@ -226,7 +226,7 @@ json_values = st.recursive(
 )
 def test_random_unit_records_are_judged_without_an_exception(record):
     from asrn.sweep import parse_spec
-    from asrn.sweep.runner import _unit_ok
+    from asrn.sweep.store import unit_ok as _unit_ok
 
     spec = parse_spec({"experiment": "probe", "seeds": [0]})
     (unit,) = spec.units()
@@ -261,14 +261,16 @@ def _clean_sweep(tmp_path):
     base = tmp_path / "clean"
     if not (base / "sweep" / "manifest.json").exists():
         base.mkdir(exist_ok=True)
-        from asrn.sweep import runner
+        from asrn.sweep import backends
 
-        real = runner._local
-        runner._local = lambda e, units, w: ((u, runner.execute_unit(e, u.params, u.seed, u.spawn_key)) for u in units)
+        real = backends.local
+        backends.local = lambda e, units, w, *d: (
+            (u, backends.execute_unit(e, u.params, u.seed, u.spawn_key)) for u in units
+        )
         try:
             probe_sweep(base)
         finally:
-            runner._local = real
+            backends.local = real
     return base / "sweep"
 
 

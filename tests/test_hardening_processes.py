@@ -53,6 +53,32 @@ def _start_driver(tmp_path: Path, *extra: str, count: int = 4) -> subprocess.Pop
     )
 
 
+def _cpu_ticks(sid: int) -> dict[int, int]:
+    """CPU time (user + system, in clock ticks) of each live process of session ``sid``."""
+    out = {}
+    for pid in _session(sid):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[pid] = int(fields[11]) + int(fields[12])
+    return out
+
+
+def _idle(sid: int, least: int, timeout: float = 120) -> bool:
+    """Wait until session ``sid`` has ``least`` processes and none of them used any CPU for half a
+    second: the workers have finished starting (imports) and sleep inside their units. A fixed
+    pause is not enough on a loaded machine, where a worker may still be importing."""
+
+    def settled() -> bool:
+        before = _cpu_ticks(sid)
+        time.sleep(0.5)
+        return len(before) >= least and _cpu_ticks(sid) == before
+
+    return _wait_for(settled, timeout)
+
+
 def _wait_for(predicate, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -62,14 +88,17 @@ def _wait_for(predicate, timeout: float) -> bool:
     return False
 
 
-def _kill_and_check(driver: subprocess.Popen, sig: int, least: int) -> None:
+def _kill_and_check(driver: subprocess.Popen, sig: int, least: int, idle: bool = True) -> None:
     sid = driver.pid
     try:
         started = _wait_for(lambda: len(_session(sid)) >= least, timeout=120)
         if driver.poll() is not None:
             pytest.fail(f"the driver ended early: {driver.stderr.read().decode()[-2000:]}")
         assert started, f"the driver started {len(_session(sid))} processes, {least} expected"
-        time.sleep(1.0)  # the workers are inside their units now
+        if idle:  # the workers are inside their units now
+            assert _idle(sid, least)
+        else:  # a Ray cluster's own processes never go idle
+            time.sleep(1.0)
         before = _session(sid)
         os.kill(driver.pid, sig)
         driver.wait(timeout=30)
@@ -97,7 +126,7 @@ def test_local_ray_cluster_dies_with_a_killed_driver(tmp_path):
     pytest.importorskip("ray")
     # driver + GCS + raylet + at least one worker
     driver = _start_driver(tmp_path, "--backend", "ray", "--workers", "2", count=2)
-    _kill_and_check(driver, signal.SIGKILL, least=5)
+    _kill_and_check(driver, signal.SIGKILL, least=5, idle=False)
 
 
 def test_ray_address_that_does_not_answer_fails_at_once_with_a_message(tmp_path, capsys):
@@ -115,15 +144,15 @@ def test_ray_address_that_does_not_answer_fails_at_once_with_a_message(tmp_path,
 def test_ray_join_that_hangs_times_out(monkeypatch):
     import threading
 
-    from asrn.sweep import runner
+    from asrn.sweep import backends
 
     class HangingRay:
         def init(self, **kwargs):
             threading.Event().wait(60)
 
-    monkeypatch.setattr(runner, "RAY_CONNECT_TIMEOUT", 0.5)
-    with pytest.raises(runner.SweepDirError, match="did not answer within 0.5 s"):
-        runner._ray_init(HangingRay(), "auto", 1)
+    monkeypatch.setattr(backends, "RAY_CONNECT_TIMEOUT", 0.5)
+    with pytest.raises(backends.SweepDirError, match="did not answer within 0.5 s"):
+        backends._ray_init(HangingRay(), "auto", 1)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -133,7 +162,7 @@ def test_ctrl_c_stops_the_sweep_at_once_and_ends_its_workers(tmp_path):
     sid = driver.pid
     try:
         assert _wait_for(lambda: len(_session(sid)) >= 3, timeout=120)
-        time.sleep(1.0)
+        assert _idle(sid, 3)  # the workers sleep in their units (not still importing)
         start = time.monotonic()
         os.killpg(driver.pid, signal.SIGINT)  # as Ctrl-C does: the whole foreground group
         code = driver.wait(timeout=30)

@@ -8,14 +8,17 @@ never leaves half a file where a whole one is expected.
 Output folders (``--out``) are owned through :class:`OutputDir`: asrn writes only inside it,
 never overwrites or deletes a file it did not write (not even with ``force``), and replaces what
 an earlier run wrote only with ``force``. What it wrote is listed, with each file's SHA-256, in
-``DIR/.asrn-written.json``; a file changed since asrn wrote it counts as the user's. A command
-uses it as::
+``DIR/.asrn-written.json``; a file changed since asrn wrote it counts as the user's. The list is
+written ahead: a path claimed where no file is yet is listed (as pending) before anything is
+written there, so a command killed after writing a file but before recording it (SIGKILL,
+SIGTERM) leaves a file the list still names; it counts as an earlier run's. A command uses it as::
 
     out = OutputDir(args.out, force=args.force)    # refuses "", a plain file, a read-only folder
     out.claim("fig2/fig2.png", "fig2/fig2.csv")     # before the run: refuses foreign files by name
     out.write_text("report.md", text)               # or write_bytes / write_json / write_csv
     out.save_figure(fig, "fig2/fig2.png")
     out.record(path)                                # after writing a claimed path some other way
+    out.settle()                                    # at the end: record what of the claimed exists
 
 One command at a time per folder: :class:`DirLock` (or :func:`locked_dir`) holds an exclusive
 ``flock`` on ``DIR/.asrn-lock`` while a command writes there; a second command is refused at once
@@ -57,11 +60,24 @@ def _tmp_path(path: Path) -> Path:
     return path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
 
 
+def is_temporary_of(name: str, target: str) -> bool:
+    """Whether the file name ``name`` is a temporary :func:`atomic_write` leaves beside a file
+    named ``target`` when it is killed mid-write (``.<stem>.tmp<pid><suffix>``), and nothing else."""
+    stem, suffix = os.path.splitext(target)
+    head, tail = f".{stem}.tmp", name[len(f".{stem}.tmp") :]
+    if not name.startswith(head) or not tail.endswith(suffix):
+        return False
+    pid = tail[: len(tail) - len(suffix)] if suffix else tail
+    return pid.isdigit() and pid.isascii()
+
+
 @contextlib.contextmanager
-def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[Any]]:
+def atomic_write(path: str | os.PathLike[str], mode: str = "w", sync: bool = True) -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on a clean exit it replaces ``path`` atomically.
 
-    On an exception the temporary file is removed and ``path`` is left as it was.
+    On an exception the temporary file is removed and ``path`` is left as it was. ``sync=False``
+    skips the ``fsync`` before the rename (for many small files whose loss after a power cut is
+    detected and repaired otherwise: a sweep's unit files carry a digest).
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
@@ -72,7 +88,8 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[A
         with open(tmp, mode, **kwargs) as fh:
             yield fh
             fh.flush()
-            os.fsync(fh.fileno())
+            if sync:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(OSError):
@@ -251,6 +268,10 @@ def _sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+def _pending(entry: Any) -> bool:
+    return isinstance(entry, dict) and entry.get("pending") is True and "sha256" not in entry
+
+
 def _lstat(path: Path) -> os.stat_result | None:
     try:
         return path.lstat()
@@ -285,7 +306,9 @@ class OutputDir:
     - :meth:`claim` checks paths before anything is written: a file there that asrn did not
       write (or that changed since) is refused, naming it, whatever ``force`` says; a file an
       earlier run wrote is refused without ``force``, replaced with it. Files this object wrote
-      may always be rewritten.
+      may always be rewritten. A claimed path where no file is yet is listed as pending at once
+      (write-ahead): whatever is found there later counts as written by asrn; :meth:`settle`
+      (or :meth:`record`) replaces the pending entries by the files' digests.
     - :meth:`own_tree` gives a subfolder whose files all belong to one tool (a sweep's units).
     - Every write is atomic, and the list ``.asrn-written.json`` is rewritten atomically after it.
 
@@ -303,6 +326,7 @@ class OutputDir:
         self.force = bool(force)
         self.option = option
         self._mine: set[str] = set()
+        self._claimed: set[str] = set()
         self._changed: dict[str, dict[str, Any] | None] = {}
         self._make_root()
         self._written = self._read_list()
@@ -343,7 +367,7 @@ class OutputDir:
         return {
             k: v
             for k, v in files.items()
-            if isinstance(k, str) and isinstance(v, dict) and isinstance(v.get("sha256"), str)
+            if isinstance(k, str) and isinstance(v, dict) and (isinstance(v.get("sha256"), str) or _pending(v))
         }
 
     def _relative(self, name: str | os.PathLike[str]) -> str:
@@ -379,6 +403,8 @@ class OutputDir:
         st = _lstat(path)
         if entry is None or st is None or not stat.S_ISREG(st.st_mode):
             return False
+        if _pending(entry):  # claimed where nothing was, by a run that stopped before recording it
+            return True
         # "previous": the content before a write that may not have completed (see write_bytes)
         versions = [entry, entry.get("previous") or {}]
         sizes = {v.get("size") for v in versions}
@@ -390,18 +416,30 @@ class OutputDir:
         """Check that asrn may write each of ``names`` (relative to the folder); return the paths.
 
         Refuses, naming the file, a path held by something asrn did not write; one an earlier run
-        wrote unless ``force``. Creates the folders above each path.
+        wrote unless ``force``. Creates the folders above each path. Paths where no file is yet
+        are listed as pending before this returns (write-ahead).
         """
+        return self._claim(names, ahead=True)
+
+    def _claim(self, names: Iterable[str | os.PathLike[str]], ahead: bool) -> list[Path]:
         self._written = self._merged()  # what other asrn processes wrote here meanwhile counts too
-        out = []
+        out, absent = [], []
         for name in names:
             rel = self._relative(name)
             self._folders(rel)
             path = self.path / rel
             st = _lstat(path)
-            if st is not None and rel not in self._mine:
+            if st is None:
+                absent.append(rel)
+            elif rel not in self._mine:
                 self._check_replace(rel, path, st)
             out.append(path)
+            self._claimed.add(rel)
+        if ahead and absent:
+            for rel in absent:
+                self._set(rel, {"pending": True})
+                self._mine.add(rel)
+            self._save_list()
         return out
 
     def _check_replace(self, rel: str, path: Path, st: os.stat_result) -> None:
@@ -427,6 +465,24 @@ class OutputDir:
             self._set(rel, {"sha256": _sha256_file(path), "size": path.stat().st_size})
             self._mine.add(rel)
         self._save_list()
+
+    def settle(self) -> None:
+        """Record every path this object claimed that now holds a file (:meth:`record`), and
+        drop the pending entries of those that hold none: the list then names exactly what the
+        command wrote. Call it when a command ends, however it ends."""
+        changed = False
+        for rel in sorted(self._claimed):
+            path = self.path / rel
+            st = _lstat(path)
+            if st is not None and stat.S_ISREG(st.st_mode):  # claim() checked asrn may write there
+                self._set(rel, {"sha256": _sha256_file(path), "size": st.st_size})
+                self._mine.add(rel)
+                changed = True
+            elif st is None and _pending(self._written.get(rel)):
+                self._set(rel, None)
+                changed = True
+        if changed:
+            self._save_list()
 
     def _set(self, rel: str, entry: dict[str, Any] | None) -> None:
         if entry is None:
@@ -462,11 +518,11 @@ class OutputDir:
         ``previous``) and drops ``previous`` after: whichever step a crash or a full disk stops,
         the file on disk is one the list owns.
         """
-        (path,) = self.claim(name)
+        (path,) = self._claim([name], ahead=False)  # the list is written ahead here below
         rel = self._relative(name)
         entry = {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
         old = self._written.get(rel)
-        if old is not None and (path.is_file() and not path.is_symlink()):
+        if old is not None and "sha256" in old and (path.is_file() and not path.is_symlink()):
             self._set(rel, {**entry, "previous": {"sha256": old["sha256"], "size": old.get("size")}})
         else:
             self._set(rel, entry)
@@ -494,7 +550,7 @@ class OutputDir:
         return self.write_text(name, csv_string(rows, fieldnames))
 
     def save_figure(self, fig: Any, name: str | os.PathLike[str], dpi: int | None = 120, close: bool = True) -> Path:
-        (path,) = self.claim(name)
+        (path,) = self.claim(name)  # listed as pending first: a kill mid-save leaves a file asrn owns
         save_figure(fig, path, dpi=dpi, close=close)
         self.record(name)
         return path
@@ -706,6 +762,7 @@ __all__ = [
     "csv_string",
     "csv_text",
     "csv_untext",
+    "is_temporary_of",
     "locked_dir",
     "os_error_message",
     "read_json",

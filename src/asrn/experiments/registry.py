@@ -50,6 +50,10 @@ class Experiment:
     workdir: bool = False
     """Whether ``run`` takes a third argument, ``workdir``: the sweep's directory (on the machine
     that runs the unit), the only place where the unit may keep files of its own (checkpoints)."""
+    worker_bytes: int | None = None
+    """Memory one sweep worker process of this experiment takes before its unit allocates
+    anything; ``None``: the sweep's figure for an experiment of its kind (light, or needing an
+    extra such as torch; :func:`asrn.sweep.backends.worker_bytes`)."""
 
     def param_types(self) -> dict[str, type]:
         """Field name -> scalar type, in declaration order."""
@@ -104,6 +108,11 @@ def register_lazy(name: str, module: str, extra: str | None = "deep") -> None:
 def experiment_names() -> list[str]:
     """Every experiment that can be looked up (registered, or named with its module)."""
     return sorted(set(_REGISTRY) | set(_LAZY))
+
+
+def experiment_extra(name: str) -> str | None:
+    """The optional dependency group the experiment ``name`` needs (``None``: the core install)."""
+    return _EXTRAS.get(name)
 
 
 def _install_hint(name: str) -> str:

@@ -165,8 +165,8 @@ def _run(args: argparse.Namespace, output: OutputDir, figures: list[str], preset
         }
         output.write_json("reproduce.json", record)
         md, html = write_reproduce_report(output.path)
-    finally:  # whatever was written, even by an interrupted run, is asrn's to replace next time
-        output.record(*[f for f in files if (output.path / f).is_file()])
+    finally:  # the list names what was written (claim() listed it ahead, for a run killed outright)
+        output.settle()
     return timings, md, html
 
 

@@ -57,15 +57,10 @@ def _list() -> int:
 
 def _main(args: argparse.Namespace) -> int:
     from asrn._io import UsageError, clean_terminal
-    from asrn.sweep.runner import (
-        SweepWriteError,
-        check_out_dir,
-        check_pool,
-        check_run_options,
-        run_sweep,
-        summary_line,
-    )
+    from asrn.sweep.backends import check_pool
+    from asrn.sweep.runner import SweepWriteError, check_run_options, run_sweep, summary_line
     from asrn.sweep.spec import load_spec
+    from asrn.sweep.store import check_out_dir
 
     if args.list:
         return _list()
@@ -76,7 +71,7 @@ def _main(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec, max_units=args.max_units)
     check_run_options(args.workers, args.backend, args.address)
     if args.dry_run:
-        check_pool(args.workers, spec.n_cells * len(spec.seeds), args.address)
+        check_pool(args.workers, spec.n_cells * len(spec.seeds), args.address, spec.exp)
         resuming = check_out_dir(args.out, spec, args.resume)
         n = spec.n_cells * len(spec.seeds)
         what = "resume the sweep in" if resuming else "write"

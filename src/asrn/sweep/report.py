@@ -272,7 +272,8 @@ def build_report(
     there is replaced only with ``force``, a file asrn did not write never.
     """
     from asrn.experiments.registry import get_experiment
-    from asrn.sweep.runner import read_manifest, read_results
+    from asrn.sweep.store import read_manifest
+    from asrn.sweep.table import read_results
 
     if not 1 <= n_resamples <= MAX_RESAMPLES:
         raise UsageError(f"--resamples must be in [1, {MAX_RESAMPLES}], got {n_resamples}")
@@ -394,7 +395,7 @@ def _write_report(owner: OutputDir, title: str, sections: list) -> tuple[Path, P
     try:
         return write_report(owner.path, title, sections)
     finally:  # list what was written, even when the second file failed (a full disk)
-        owner.record(*(name for name in ("report.md", "report.html") if (owner.path / name).is_file()))
+        owner.settle()
 
 
 def register(subparsers) -> None:

@@ -40,7 +40,7 @@ import json
 import os
 import stat
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -93,6 +93,21 @@ class SweepSpec:
     grid: dict[str, list[Any]]
     seeds: list[int]
     seeding: str = "common"
+    entry: Experiment | None = field(default=None, compare=False, repr=False)
+    """The registered experiment named by :attr:`experiment`, looked up once (when the spec is
+    parsed, or here when it was built directly) and carried by the spec from then on."""
+
+    def __post_init__(self) -> None:
+        if self.entry is None:
+            object.__setattr__(self, "entry", get_experiment(self.experiment))
+        elif self.entry.name != self.experiment:
+            raise ValueError(f"entry is the experiment {self.entry.name!r}, not {self.experiment!r}")
+
+    @property
+    def exp(self) -> Experiment:
+        """The registered experiment (:attr:`entry`, never ``None`` after construction)."""
+        assert self.entry is not None
+        return self.entry
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -123,8 +138,7 @@ class SweepSpec:
 
     def units(self) -> list[Unit]:
         """All units in canonical order."""
-        exp = get_experiment(self.experiment)
-        base = {**exp.defaults(), **self.params}
+        base = {**self.exp.defaults(), **self.params}
         width = len(str(max(self.n_cells - 1, 0)))
         out = []
         for c, cell in enumerate(self.cells()):
@@ -219,7 +233,7 @@ def parse_spec(data: dict[str, Any], max_units: int = MAX_UNITS) -> SweepSpec:
             raise ValueError(f"{field}: duplicate values in {_short(typed)}")
         grid[key] = typed
 
-    spec = SweepSpec(name, title, description, params, grid, seeds, seeding)
+    spec = SweepSpec(name, title, description, params, grid, seeds, seeding, entry=exp)
     _check_cells(exp, spec)
     return spec
 
