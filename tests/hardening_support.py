@@ -22,7 +22,7 @@ loc = [0.0, 1.0]
 
 
 def run_in_process(monkeypatch) -> None:
-    """Run sweep units in this process (the backends themselves are tested in test_sweep.py)."""
+    """Run sweep units in this process (the backends themselves are tested in tests/sweep/test_sweep.py)."""
 
     def local(experiment, units, workers, *workdir):
         for unit in units:

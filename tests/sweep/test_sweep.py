@@ -99,7 +99,7 @@ def test_malformed_spec_refused_by_cli_before_anything_runs(tmp_path, capsys):
         load_spec(bad_toml)
 
 
-@pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "examples" / "sweeps").glob("*.toml")))
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[2] / "examples" / "sweeps").glob("*.toml")))
 def test_example_specs_are_valid(path):
     spec = load_spec(path)
     assert spec.units() and spec.name == path.stem
