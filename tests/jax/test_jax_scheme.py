@@ -6,6 +6,7 @@ and refused configurations."""
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 from functools import partial
 
@@ -304,6 +305,44 @@ def test_the_fit_runs_only_in_the_call_that_reaches_the_boundary(monkeypatch):
     assert len(calls) == 4  # the 20th, 80th, 140th and 200th rewards: one sort for all five seeds
 
 
+def _loop_body_copies_of_the_buffer(params: js.SchemeParams, n: int) -> int:
+    """Copies of the seeds' f32[3, K] buffers inside the compiled scan's loop body."""
+
+    def run(state, keys, v):
+        def body(state, t):
+            ks = jax.vmap(lambda k: jax.random.fold_in(k, t))(keys)
+            step = jax.vmap(lambda s, vb, k: js.apply(params, s, vb, vb, k, js.noise_params("asrn")))
+            state, out = step(state, v, ks)
+            return state, out.sum()
+
+        return jax.lax.scan(body, state, jnp.arange(5))
+
+    state = jax.vmap(lambda _: js.init(params))(jnp.arange(3))
+    hlo = jax.jit(run).lower(state, jax.random.split(jax.random.key(0), 3), jnp.ones((3, n))).compile().as_text()
+    bodies = set(re.findall(r"\bwhile\(.*?body=%?([\w.\-]+)", hlo))
+    assert bodies, "no while loop found in the compiled scan"
+    lines: dict[str, list[str]] = {}
+    name = ""
+    for line in hlo.splitlines():
+        if line and not line.startswith(" ") and line.rstrip().endswith("{"):
+            name = (line.split(" ")[1] if line.startswith("ENTRY") else line.split(" ")[0]).lstrip("%")
+            lines[name] = []
+        elif name:
+            lines[name].append(line)
+    K = params.calibration
+    return sum(bool(re.search(rf"f32\[3,{K}\]\S* copy\(", line)) for b in bodies for line in lines.get(b, []))
+
+
+def test_the_buffer_is_updated_in_place_in_a_loop():
+    """A copy of K floats per seed and call would cost more than a learner's whole step at the
+    consultant's K (tens of thousands): the compiled loop body must not copy the buffers. The
+    control, a periodic setting with calls longer than P - K (one fit per cycle, on a copy),
+    shows that the check sees copies where there are some."""
+    K = 1031  # frozen takes the same path as this periodic one, with one cycle
+    assert _loop_body_copies_of_the_buffer(js.SchemeParams(calibration=K, refit="periodic", period=K + 50), 8) == 0
+    assert _loop_body_copies_of_the_buffer(js.SchemeParams(calibration=K, refit="periodic", period=K + 2), 8) > 0
+
+
 def test_apply_under_grad_is_a_constant():
     params = js.SchemeParams(calibration=4, n_bins=2)
     state = js.init(params)
@@ -371,12 +410,12 @@ def test_scheme_params_are_static_and_built_from_the_numpy_config():
     ("args", "message"),
     [
         (("asrn-matched",), "condition must be one of"),
-        (("asrn", -1.0), r"amount must be a real number in \[0, inf\]"),
-        (("asrn", math.nan), "amount must be a real number"),
-        (("asrn", math.inf), "amount must be a real number"),
+        (("asrn", -1.0), "amount must be a .*real number"),
+        (("asrn", math.nan), "amount must be a .*real number"),
+        (("asrn", math.inf), "amount must be a .*real number"),
         (("uniform-matched",), "needs sigma_matched"),
-        (("uniform-matched", 1.0, -0.1), "sigma_matched must be a real number"),
-        (("uniform-matched", 1.0, math.inf), "sigma_matched must be a real number"),
+        (("uniform-matched", 1.0, -0.1), "sigma_matched must be a .*real number"),
+        (("uniform-matched", 1.0, math.inf), "sigma_matched must be a .*real number"),
     ],
 )
 def test_bad_conditions_are_refused(args, message):

@@ -217,17 +217,28 @@ def bin_index(v: jax.Array, edges: jax.Array) -> jax.Array:
 
 
 @custom_vmap
-def _fit_if(due: jax.Array, v: jax.Array, r: jax.Array, edges: jax.Array, noise: jax.Array) -> Any:
-    """``fit(v, r)`` where ``due``, else ``(edges, noise)``; the sort runs only if any is due.
+def _fit_if(
+    due: jax.Array,
+    v_buf: jax.Array,
+    r_buf: jax.Array,
+    rows: jax.Array,
+    v: jax.Array,
+    r: jax.Array,
+    edges: jax.Array,
+    noise: jax.Array,
+) -> Any:
+    """``fit`` of the buffer with ``(v, r)`` written at ``rows`` (``K``: not written) where ``due``,
+    else ``(edges, noise)``; the sort runs only if any instance is due.
 
     Vectorised over leading axes. Its batching rule hands the mapped axis to this same function,
     so under ``vmap`` (nested too) the one ``lax.cond`` asks whether *any* instance is due instead
-    of turning into a select that would sort on every call.
+    of turning into a select that would sort on every call. The pairs are written inside the
+    branch, on a copy made only when a fit runs, so that the caller's buffer is updated in place.
     """
     n_bins = edges.shape[-1]
 
     def refit() -> tuple[jax.Array, jax.Array]:
-        new_edges, new_noise = fit(v, r, n_bins)
+        new_edges, new_noise = fit(_write(v_buf, rows, v), _write(r_buf, rows, r), n_bins)
         keep = due[..., None]
         return jnp.where(keep, new_edges, edges), jnp.where(keep, new_noise, noise)
 
@@ -238,6 +249,15 @@ def _fit_if(due: jax.Array, v: jax.Array, r: jax.Array, edges: jax.Array, noise:
 def _fit_if_vmap(axis_size: int, in_batched: Any, *args: jax.Array) -> Any:
     spread = [a if b else jnp.broadcast_to(a, (axis_size, *a.shape)) for a, b in zip(args, in_batched, strict=True)]
     return _fit_if(*spread), (True, True)
+
+
+def _write(buf: jax.Array, rows: jax.Array, values: jax.Array) -> jax.Array:
+    """``buf[..., rows] = values`` per leading index; rows out of range are dropped."""
+    if buf.ndim == 1:
+        return buf.at[rows].set(values, mode="drop")
+    flat = jax.vmap(_write)(buf.reshape(-1, buf.shape[-1]), rows.reshape(-1, rows.shape[-1]),
+                            values.reshape(-1, values.shape[-1]))
+    return flat.reshape(buf.shape)
 
 
 # --------------------------------------------------------------------------------------------
@@ -285,6 +305,57 @@ def phases(params: SchemeParams, state: SchemeState, n: int) -> jax.Array:
     return _phase_codes(params, _positions(params, state.count, n).u)
 
 
+def _one_fit_per_call(params: SchemeParams, n: int) -> bool:
+    """Whether a call of ``n`` rewards holds at most one fit, of the last cycle it touches (static).
+
+    A fit (``u = K``) and a later cycle's first record (``u = P``) are ``P - K`` rewards apart, so
+    with ``n <= P - K`` no call holds both: the fit then reads the buffer the call leaves behind.
+    """
+    return params.refit == "frozen" or n <= params.period - params.calibration
+
+
+def _record_and_fit(
+    params: SchemeParams, state: SchemeState, pos: _Positions, code: jax.Array, v: jax.Array, r: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
+    """Record the calibration pairs, fit where a boundary falls: ``(v_buf, r_buf, edges, N_b, N(v))``.
+
+    The buffer ends up holding the last cycle's pairs, written in place (a copy of K floats per
+    seed and call would cost more than the rest of a learner's step); ``N(v)`` is each reward's
+    noise std by the fit of its own cycle.
+    """
+    K = params.calibration
+    n = v.shape[0]
+    recorded = code == CALIBRATION
+    last = pos.cycle[-1]
+    rows = jnp.where(recorded & (pos.cycle == last), pos.u, K)  # K is out of range: not written
+    v_buf, r_buf = _write(state.v_buf, rows, v), _write(state.r_buf, rows, r)
+    unwritten = jnp.full(n, K)
+    if _one_fit_per_call(params, n):
+        due = jnp.any(code == FIT)
+        edges, noise_b = _fit_if(due, v_buf, r_buf, unwritten, v, r, state.edges, state.noise)
+        if params.refit == "frozen":
+            return v_buf, r_buf, edges, noise_b, noise_b[bin_index(v, edges)]
+        # An earlier cycle's rewards (before a restart in this call) keep the fit they had.
+        mine = (pos.cycle == last)[:, None]
+        each_edges = jnp.where(mine, edges, state.edges)
+        each_noise = jnp.where(mine, noise_b, state.noise)
+        N_v = jnp.take_along_axis(each_noise, bin_index(v, each_edges)[:, None], axis=-1)[:, 0]
+        return v_buf, r_buf, edges, noise_b, N_v
+    # Calls long against P - K: one fit per cycle touched, each on its own cycle's pairs, written
+    # on a copy of the buffer as the call began (rare settings: the copy is the price).
+    fits = []
+    edges, noise_b = state.edges, state.noise
+    for j in range(_cycles_per_batch(params, n)):
+        mine = pos.cycle == j
+        own = jnp.where(recorded & mine, pos.u, K)
+        edges, noise_b = _fit_if(jnp.any(mine & (code == FIT)), state.v_buf, state.r_buf, own, v, r, edges, noise_b)
+        fits.append((edges, noise_b))
+    all_edges, all_noise = jnp.stack([e for e, _ in fits]), jnp.stack([nb for _, nb in fits])
+    each_edges, each_noise = all_edges[pos.cycle], all_noise[pos.cycle]  # (n, B)
+    N_v = jnp.take_along_axis(each_noise, bin_index(v, each_edges)[:, None], axis=-1)[:, 0]
+    return v_buf, r_buf, all_edges[last], all_noise[last], N_v
+
+
 @partial(jax.jit, static_argnames=("params",))
 def apply(
     params: SchemeParams,
@@ -311,25 +382,7 @@ def apply(
     n, K = v.shape[0], params.calibration
     pos = _positions(params, state.count, n)
     code = _phase_codes(params, pos.u)
-    v_buf, r_buf = state.v_buf, state.r_buf
-    edges, noise_b = state.edges, state.noise
-    fits = []
-    for j in range(_cycles_per_batch(params, n)):
-        mine = pos.cycle == j
-        row = jnp.where(mine & (code == CALIBRATION), pos.u, K)  # K is out of range: dropped
-        v_buf = v_buf.at[row].set(v, mode="drop")
-        r_buf = r_buf.at[row].set(r, mode="drop")
-        edges, noise_b = _fit_if(jnp.any(mine & (code == FIT)), v_buf, r_buf, edges, noise_b)
-        fits.append((edges, noise_b))
-    if len(fits) == 1:
-        N_v = noise_b[bin_index(v, edges)]
-    else:
-        all_edges = jnp.stack([e for e, _ in fits])[pos.cycle]  # (n, B): each reward's cycle's fit
-        all_noise = jnp.stack([nb for _, nb in fits])[pos.cycle]
-        N_v = jnp.take_along_axis(all_noise, bin_index(v, all_edges)[:, None], axis=-1)[:, 0]
-        last = pos.cycle[-1]
-        edges = jnp.stack([e for e, _ in fits])[last]
-        noise_b = jnp.stack([nb for _, nb in fits])[last]
+    v_buf, r_buf, edges, noise_b, N_v = _record_and_fit(params, state, pos, code, v, r)
     in_apply = code == APPLY
     scale, uniform, always = (jnp.asarray(x, jnp.float32) for x in noise)
     sigma = jnp.where(in_apply, scale * N_v + uniform, 0.0) + always
