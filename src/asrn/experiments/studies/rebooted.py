@@ -283,7 +283,7 @@ def plot_rebooted(owner: OutputDir) -> list[Path]:
     ax.set_yticks(range(len(summary["rows"])), [r["condition"] for r in summary["rows"]], fontsize=8)
     ax.invert_yaxis()
     ax.set_xlim(-0.02, 1.02)
-    ax.set_xlabel("mean good share (95% CI; band: 5%-95% of 10-agent means)")
+    ax.set_xlabel("mean good share, 95% CI (band: 10-agent means, 5%-95%)", fontsize=8)
     ax.grid(alpha=0.3)
     fig.suptitle(
         f"Rebooted ASRN (SPEC 9): arms N(0, 0.5^2) / N(1, 7^2), {summary['agents']} agents", fontsize=10

@@ -422,8 +422,11 @@ def set_threads(n: int) -> None:
     numba.set_num_threads(check_int("threads", n, minimum=1))
 
 
-COMPILE_SECONDS = {"off": 6, "on": 12, "full": 20}
-"""About how long numba takes to compile one entry kernel on an idle core (measured: see the README)."""
+COMPILE_SECONDS = {"first": 30, "more": 8}
+"""About how long numba takes to compile an entry kernel: the first of a process (it compiles the
+parts every kernel shares: the fit, the generator, the parallel loop) and each further one. From
+CPU times measured with an empty cache on a loaded 2-core machine (77 s, then 18 s and 16 s; see
+``docs/results/studies/rebooted/README.md``), scaled to an idle core."""
 
 
 def _cached(kernel) -> bool:
@@ -444,8 +447,9 @@ def announce_compile(kernel, stream=None) -> bool:
     when numba has to compile it, not when it loads from the cache; return whether it did."""
     if _cached(kernel):
         return False
-    kind = "full" if "full" in kernel.__name__ else "on" if kernel.__name__.endswith("_on") else "off"
-    print(f"compiling the simulator once (~{COMPILE_SECONDS[kind]} s)", file=stream or sys.stderr, flush=True)
+    first = not any(k.overloads for k in kn.KERNELS.values())
+    seconds = COMPILE_SECONDS["first" if first else "more"]
+    print(f"compiling the simulator once (~{seconds} s)", file=stream or sys.stderr, flush=True)
     return True
 
 
