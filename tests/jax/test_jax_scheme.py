@@ -361,6 +361,9 @@ def test_invalid_rewards_or_updates_give_nan_not_noise():
     r = jnp.float32([1.0, 1.0, 1.0, jnp.inf, 1.0])
     _, out = js.apply(params, js.init(params), v, r, jax.random.key(0), js.noise_params("none"))
     np.testing.assert_array_equal(np.isnan(out), [False, True, True, True, True])
+    empty = jnp.zeros(0)
+    state, out = js.apply(params, js.init(params), empty, empty, jax.random.key(0), js.noise_params("asrn"))
+    assert out.shape == (0,) and int(state.count) == 0
     with pytest.raises(ValueError, match="1-D arrays of one length"):
         js.apply(params, js.init(params), jnp.zeros(3), jnp.zeros(4), jax.random.key(0), js.noise_params("none"))
 

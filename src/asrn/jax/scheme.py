@@ -380,6 +380,8 @@ def apply(
         raise ValueError(f"v and r must be 1-D arrays of one length, got shapes {v.shape} and {r.shape}")
     state = jax.tree.map(jax.lax.stop_gradient, state)
     n, K = v.shape[0], params.calibration
+    if n == 0:  # an empty batch (a vectorised env with no transition this step) changes nothing
+        return state, r
     pos = _positions(params, state.count, n)
     code = _phase_codes(params, pos.u)
     v_buf, r_buf, edges, noise_b, N_v = _record_and_fit(params, state, pos, code, v, r)
