@@ -44,7 +44,7 @@ def worker_bytes(experiment: Experiment | None) -> int:
     needs an extra, :data:`WORKER_BYTES` otherwise)."""
     if experiment is None:
         return WORKER_BYTES
-    if getattr(experiment, "worker_bytes", None):
+    if experiment.worker_bytes is not None:
         return int(experiment.worker_bytes)
     return DEEP_WORKER_BYTES if experiment_extra(experiment.name) else WORKER_BYTES
 
