@@ -129,16 +129,36 @@ def jax_rate(env_name: str, steps: int, n: int, repeats: int) -> tuple[Rate, flo
     return Rate(n * steps / cpu_best, n * steps / wall_best), compile_s
 
 
-def peak_rss_child(n: int, steps: int) -> float:
-    """Peak RSS (bytes) of a fresh process that compiles and runs the consultant's JAX DQN for ``n`` seeds."""
+def memory_child(n: int, steps: int) -> dict[str, float]:
+    """What a fresh process that compiles and runs the consultant's JAX DQN for ``n`` seeds uses:
+    its peak RSS, its RSS growth over the run (compile done, results held) and XLA's own count of
+    the program's buffers (arguments, outputs, temporaries), all in bytes."""
     here = os.path.dirname(os.path.abspath(__file__))
-    code = (
-        f"import sys, resource; sys.path.insert(0, {here!r}); import bench_jax as b; import jax; "
-        f"c, a, _ = b.jax_program('consultant', {steps}, {n}); jax.block_until_ready(c(*a)); "
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)"
-    )
+    code = f"import sys; sys.path.insert(0, {here!r}); import bench_jax as b; b._memory_probe({steps}, {n})"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=os.environ)
-    return float(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _rss() -> float:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1]) * 1024
+    return float("nan")
+
+
+def _memory_probe(steps: int, n: int) -> None:
+    import jax
+
+    compiled, args, _ = jax_program("consultant", steps, n)  # compiled and called once
+    ma = compiled.memory_analysis()
+    before = _rss()
+    out = jax.block_until_ready(compiled(*args))
+    grown = _rss() - before
+    del out
+    buffers = ma.argument_size_in_bytes + ma.output_size_in_bytes + ma.temp_size_in_bytes
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(json.dumps({"peak_rss": peak, "run_rss_growth": grown, "xla_buffers": float(buffers)}))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -187,13 +207,16 @@ def main(argv: list[str] | None = None) -> None:
             f"  wall-time ratios: N=1 {one.wall / sb3.wall:.1f}x, N={args.seeds} {many.wall / sb3.wall:.1f}x; {load()}"
         )
     if not args.no_memory:
-        base = peak_rss_child(1, args.memory_steps)
-        big = peak_rss_child(args.memory_seeds, args.memory_steps)
-        per_seed = (big - base) / (args.memory_seeds - 1)
-        results["memory"] = {"peak_rss_1": base, "peak_rss_n": big, "per_seed": per_seed}
+        base = memory_child(1, args.memory_steps)
+        big = memory_child(args.memory_seeds, args.memory_steps)
+        per_seed = (big["xla_buffers"] - base["xla_buffers"]) / (args.memory_seeds - 1)
+        results["memory"] = {"seeds_1": base, f"seeds_{args.memory_seeds}": big, "xla_bytes_per_seed": per_seed}
+        gib = 2**30
         print(
-            f"memory (consultant): peak RSS {big / 2**30:.2f} GiB for {args.memory_seeds} seeds, "
-            f"{base / 2**30:.2f} GiB for 1 ({per_seed / 2**10:.0f} KiB per seed)"
+            f"memory (consultant), {args.memory_seeds} seeds: peak RSS {big['peak_rss'] / gib:.2f} GiB "
+            f"(1 seed: {base['peak_rss'] / gib:.2f} GiB, the compiler's peak); the program's buffers "
+            f"{big['xla_buffers'] / gib:.2f} GiB (XLA), {per_seed / 2**10:.0f} KiB per seed; a second call "
+            f"grows RSS by {big['run_rss_growth'] / gib:.2f} GiB"
         )
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     print(f"this process's peak RSS: {own / 2**30:.2f} GiB; {load()}")
