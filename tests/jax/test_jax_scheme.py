@@ -112,9 +112,13 @@ def test_uniform_matched_noises_exactly_the_apply_phase(kw, sizes):
     np.testing.assert_allclose(float(js.rms(state)), 0.7, rtol=1e-6)
 
 
+SMALL = js.SchemeParams(calibration=12, n_bins=3, wait=5)
+"""Settings shared by several tests with batches of 40, so that one compile serves them."""
+
+
 def test_the_calibration_boundary_and_the_wait_one_at_a_time_and_in_one_batch():
-    W, K = 5, 12
-    params = js.SchemeParams(calibration=K, n_bins=3, wait=W)
+    params = SMALL
+    W, K = params.wait, params.calibration
     noise = js.noise_params("uniform-matched", sigma_matched=1.0)
     v, r = _stream(40)
     expected = [js.WAIT] * W + [js.CALIBRATION] * K + [js.FIT] + [js.APPLY] * (40 - W - K - 1)
@@ -199,8 +203,9 @@ def test_noise_draws_have_the_references_distribution():
 def test_conditions_are_numbers_on_one_draw():
     """One key, one z: none adds nothing, a dose c scales asrn's noise by c, uniform-matched is
     sigma z in the apply phase only, the paper's uniform 0.1 z on every reward from the first."""
-    params = js.SchemeParams(calibration=20, n_bins=4, wait=3)
-    v, r = _stream(100, seed=2)
+    params = SMALL
+    n, passed = 40, SMALL.wait + SMALL.calibration + 1  # 18 rewards pass unchanged
+    v, r = _stream(n, seed=2)
     r32 = np.float32(r)
     key = jax.random.key(9)
 
@@ -208,22 +213,23 @@ def test_conditions_are_numbers_on_one_draw():
         state, out = js.apply(params, js.init(params), v, r, key, noise)
         return state, np.asarray(out) - r32
 
-    z = np.asarray(jax.random.normal(key, (100,), jnp.float32))
+    z = np.asarray(jax.random.normal(key, (n,), jnp.float32))
     st_none, d_none = run(js.noise_params("none"))
-    assert (d_none == 0).all() and int(st_none.n_noised) == 100 - 24 and float(js.rms(st_none)) == 0.0
+    assert (d_none == 0).all() and int(st_none.n_noised) == n - passed and float(js.rms(st_none)) == 0.0
     st1, d1 = run(js.noise_params("asrn"))
     N_v = np.asarray(st1.noise)[np.asarray(js.bin_index(jnp.float32(v), st1.edges))]
-    np.testing.assert_allclose(d1[24:], N_v[24:] * z[24:], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(d1[passed:], N_v[passed:] * z[passed:], rtol=1e-5, atol=1e-5)
+    assert (d1[:passed] == 0).all() and (d1[passed:] != 0).sum() > 10
     for c in (0.25, 2.0, 4.0):
         st_c, d_c = run(js.noise_params("asrn", amount=c))
         np.testing.assert_allclose(d_c, c * d1, rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(float(js.rms(st_c)), c * float(js.rms(st1)), rtol=1e-5)
         st_u, d_u = run(js.noise_params("uniform-matched", amount=c, sigma_matched=1.5))
-        np.testing.assert_allclose(d_u[24:], c * 1.5 * z[24:], rtol=1e-5, atol=1e-5)
-        assert (d_u[:24] == 0).all()
+        np.testing.assert_allclose(d_u[passed:], c * 1.5 * z[passed:], rtol=1e-5, atol=1e-5)
+        assert (d_u[:passed] == 0).all()
     st_p, d_p = run(js.noise_params("uniform"))
     np.testing.assert_allclose(d_p, 0.1 * z, rtol=1e-5, atol=1e-6)
-    assert int(st_p.n_noised) == 100 and math.isclose(float(js.rms(st_p)), 0.1, rel_tol=1e-5)
+    assert int(st_p.n_noised) == n and math.isclose(float(js.rms(st_p)), 0.1, rel_tol=1e-5)
 
 
 @partial(jax.jit, static_argnums=0)
@@ -264,12 +270,14 @@ def test_vmapped_seeds_and_conditions_equal_each_alone():
             np.testing.assert_array_equal(outs[i, j] == r[i].reshape(30, 4), out == r[i].reshape(30, 4))
             for a, b in zip(jax.tree.leaves(states), jax.tree.leaves(st), strict=True):
                 np.testing.assert_allclose(a[i, j], b, rtol=1e-6)
-    # The scan equals feeding the batches one call at a time.
-    state = js.init(params)
-    for t in range(30):
-        batch = slice(4 * t, 4 * t + 4)
-        state, out = js.apply(params, state, v[0, batch], r[0, batch], jax.random.fold_in(keys[0], t), conds[1])
-        np.testing.assert_allclose(outs[0, 1, t], out, rtol=1e-6, atol=1e-6)
+    # Under scan and vmap, the phases are still the reference's: the same rewards change.
+    cfg = ASRNConfig(calibration=16, n_bins=4, wait=2, refit="periodic", period=30)
+    for i in range(3):
+        ref = ASRN(cfg, rng=np.random.default_rng(i))
+        changed = np.concatenate([ref(v[i, b : b + 4].astype(np.float64), r[i, b : b + 4].astype(np.float64))
+                                  for b in range(0, 120, 4)]) != r[i]
+        np.testing.assert_array_equal(outs[i, 1].reshape(-1) != r[i], changed)
+        np.testing.assert_array_equal(outs[i, 0].reshape(-1), r[i])  # none: nothing added
 
 
 def test_same_seed_same_numbers_and_other_seeds_others():
@@ -344,28 +352,27 @@ def test_the_buffer_is_updated_in_place_in_a_loop():
 
 
 def test_apply_under_grad_is_a_constant():
-    params = js.SchemeParams(calibration=4, n_bins=2)
-    state = js.init(params)
+    state = js.init(SMALL)
 
     def loss(w):
-        td = w * jnp.arange(1.0, 7.0)
-        _, r_used = js.apply(params, state, jnp.abs(td), td, jax.random.key(0), js.noise_params("asrn"))
+        td = w * jnp.linspace(0.1, 4.0, 40)
+        _, r_used = js.apply(SMALL, state, jnp.abs(td), td, jax.random.key(0), js.noise_params("asrn"))
         return jnp.sum(r_used) + w
 
     assert float(jax.grad(loss)(1.5)) == 1.0
 
 
 def test_invalid_rewards_or_updates_give_nan_not_noise():
-    params = js.SchemeParams(calibration=4, n_bins=2)
-    v = jnp.float32([0.1, -1.0, jnp.nan, 0.2, jnp.inf])
-    r = jnp.float32([1.0, 1.0, 1.0, jnp.inf, 1.0])
-    _, out = js.apply(params, js.init(params), v, r, jax.random.key(0), js.noise_params("none"))
-    np.testing.assert_array_equal(np.isnan(out), [False, True, True, True, True])
+    v, r = (np.float32(x) for x in _stream(40, seed=3))
+    v[[1, 2, 4]] = [-1.0, np.nan, np.inf]
+    r[3] = np.inf
+    _, out = js.apply(SMALL, js.init(SMALL), v, r, jax.random.key(0), js.noise_params("none"))
+    np.testing.assert_array_equal(np.flatnonzero(np.isnan(out)), [1, 2, 3, 4])
     empty = jnp.zeros(0)
-    state, out = js.apply(params, js.init(params), empty, empty, jax.random.key(0), js.noise_params("asrn"))
+    state, out = js.apply(SMALL, js.init(SMALL), empty, empty, jax.random.key(0), js.noise_params("asrn"))
     assert out.shape == (0,) and int(state.count) == 0
     with pytest.raises(ValueError, match="1-D arrays of one length"):
-        js.apply(params, js.init(params), jnp.zeros(3), jnp.zeros(4), jax.random.key(0), js.noise_params("none"))
+        js.apply(SMALL, js.init(SMALL), jnp.zeros(3), jnp.zeros(4), jax.random.key(0), js.noise_params("none"))
 
 
 def test_rms_and_pooled_rms():
