@@ -177,7 +177,7 @@ def _source(module: str) -> Path | None:
 
 def test_api_pages_name_real_objects_and_are_in_the_nav():
     pages = sorted((ROOT / "docs" / "api").glob("*.md"))
-    assert {p.stem for p in pages} == {"scheme", "envs", "learners", "experiments", "sweeps", "stats", "cli"}
+    assert {p.stem for p in pages} == {"scheme", "envs", "learners", "jax", "experiments", "sweeps", "stats", "cli"}
     names = [m for p in pages for m in re.findall(r"^::: ([\w.]+)", p.read_text(), flags=re.M)]
     assert len(names) > 30
     for name in names:  # read from the sources, as the docs build does: nothing heavy is imported
