@@ -60,7 +60,7 @@ def test_python_m_asrn_is_the_asrn_command(capsys):
     via_m = _python("-m", "asrn", "demo", "--smoke", check=True).stdout.splitlines()
     assert main(["demo", "--smoke"]) == 0
     direct = capsys.readouterr().out.splitlines()
-    assert via_m[:-1] == direct[:-1] and len(direct) == 4  # the last line is the wall time
+    assert via_m[:-1] == direct[:-1] and len(direct) == 5  # the smoke note, then the wall time
 
 
 @pytest.mark.parametrize("module", ["asrn", "asrn.cli"])

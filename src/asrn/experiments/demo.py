@@ -58,13 +58,52 @@ def run_demo(agents: int = 1000, pulls: int = FIG2.pulls, seed: int = 0, progres
     )
 
 
+SMOKE_NOTE = (
+    "smoke run: it checks the install, and its fractions mean nothing (the trap needs thousands of pulls "
+    "to close, and 20 agents leave intervals about 0.3 wide); `asrn demo` makes the comparison"
+)
+"""The line ``asrn demo --smoke`` adds to its output."""
+
+
 def register(subparsers) -> None:
     """Add ``asrn demo`` to the command line."""
-    p = subparsers.add_parser("demo", help="broken-armed bandit with and without ASRN (a few seconds)")
-    p.add_argument("--agents", type=int, default=None, help="independent agents (default 1000)")
-    p.add_argument("--pulls", type=int, default=None, help=f"pulls per agent, >= 100 (default {FIG2.pulls})")
-    p.add_argument("--seed", type=int, default=0, help="root seed, an integer in [0, 2**63) (default 0)")
-    p.add_argument("--smoke", action="store_true", help="a fraction of a second: 20 agents x 300 pulls")
+    p = subparsers.add_parser(
+        "demo",
+        help="broken-armed bandit with and without ASRN (about 10 s)",
+        description=(
+            "The paper's broken-armed bandit (fig 2's parameters): 1000 trained agents, the same seed, "
+            "without and with ASRN, on the numpy reference learner. Without ASRN every agent ends in the "
+            "Boring Areas Trap; with it about 80% stay on the interesting arm. About 10 s on a 2-core "
+            "machine (it prints its own time)."
+        ),
+        epilog=(
+            "examples:\n"
+            "  asrn demo\n"
+            "  asrn demo --agents 200 --seed 1\n"
+            "  asrn demo --smoke                  # checks the install; its numbers mean nothing"
+        ),
+    )
+    p.add_argument(
+        "--agents",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"independent agents (default 1000; --smoke: {SMOKE['agents']})",
+    )
+    p.add_argument(
+        "--pulls",
+        type=int,
+        default=None,
+        metavar="T",
+        help=f"pulls per agent, >= 100 (default {FIG2.pulls}; --smoke: {SMOKE['pulls']})",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="root seed, an integer in [0, 2**63) (default 0)")
+    p.add_argument(
+        "--smoke",
+        action="store_true",
+        help="a fraction of a second (20 agents x 300 pulls) that checks the install: too short for the "
+        "trap to close, so its fractions mean nothing",
+    )
     p.set_defaults(func=_main)
 
 
@@ -80,5 +119,7 @@ def _main(args) -> int:
         print(f"  fraction preferring right, {label + ':':13s} {fraction:.3f}", flush=True)
 
     res = run_demo(sizes["agents"], sizes["pulls"], args.seed, progress=show)
+    if args.smoke:
+        print(f"  {SMOKE_NOTE}")
     print(f"  ({res.seconds:.1f} s)")
     return 0

@@ -33,7 +33,15 @@ def register(subparsers) -> None:
         help="reproduce the paper's bandit figures 1-5 (and fig 5 with ASRN) with a report",
         description=(
             "Run the paper's bandit experiments with the fast simulator and write, per figure, "
-            "DIR/<fig>/ (PNG, PDF, CSV, summary.json), then DIR/report.md and DIR/report.html."
+            "DIR/<fig>/ (PNG, PDF, CSV, summary.json), then DIR/report.md and DIR/report.html, which put "
+            "each published outcome beside the measured one with its 95% interval."
+        ),
+        epilog=(
+            "examples:\n"
+            "  asrn reproduce all --out results             # what `make reproduce` runs (with --force)\n"
+            "  asrn reproduce fig2 fig3 --agents 1000 --out results-x10\n"
+            "  asrn reproduce fig5 --grid 10 --out /tmp/fig5-coarse\n"
+            "  asrn reproduce --smoke --out /tmp/smoke       # seconds; its numbers mean nothing"
         ),
     )
     p.add_argument(
@@ -49,10 +57,22 @@ def register(subparsers) -> None:
         "--out", default=None, metavar="DIR", help="output folder (default: results; results-smoke with --smoke)"
     )
     p.add_argument("--preset", default="reference", help="reference (default: the published images) or paper")
-    p.add_argument("--agents", default=None, metavar="N", help="agents of figs 1-3 and per fig-5 cell")
+    p.add_argument(
+        "--agents",
+        default=None,
+        metavar="N",
+        help="agents of figs 1-3 and per fig-5 cell (default: the paper's, 10 to 100)",
+    )
     p.add_argument("--seed", default="0", metavar="S", help="root seed, an integer in [0, 2**63) (default 0)")
-    p.add_argument("--pulls", default=None, metavar="T", help="pulls per agent in every figure (quick checks)")
-    p.add_argument("--grid", default=None, metavar="G", help="a G x G fig-5 grid over the same ranges (quick checks)")
+    p.add_argument(
+        "--pulls", default=None, metavar="T", help="pulls per agent in every figure (default: each figure's own)"
+    )
+    p.add_argument(
+        "--grid",
+        default=None,
+        metavar="G",
+        help="a G x G fig-5 grid over the same ranges (default: the paper's 50 x 50)",
+    )
     p.add_argument(
         "--smoke", action="store_true", help="a seconds-long run of every figure: 4 agents, 200 pulls, a 3 x 3 grid"
     )
@@ -60,7 +80,7 @@ def register(subparsers) -> None:
         "--published",
         default=None,
         metavar="REFDIR",
-        help="folder holding the published Fig5.png: the report then compares fig 5's border with it",
+        help="folder holding the published Fig5.png: the report then compares fig 5's border with it (default: none)",
     )
     p.add_argument("--force", action="store_true", help="replace the files an earlier asrn run wrote in DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

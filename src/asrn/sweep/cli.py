@@ -18,12 +18,24 @@ def register(subparsers) -> None:
             "DIR/units/; DIR/results.csv (one row per unit) and DIR/manifest.json are written at the "
             "end. Exit status 1 when some unit failed or the directory could not be written, 2 for bad input."
         ),
+        epilog=(
+            "examples:\n"
+            "  asrn sweep --list\n"
+            "  asrn sweep examples/sweeps/fig5-small.toml --out runs/fig5-small\n"
+            "  asrn sweep examples/sweeps/fig5-small.toml --out runs/fig5-small --resume   # after an interruption\n"
+            "  asrn sweep SPEC.toml --out DIR --backend ray --address auto\n"
+            "  asrn sweep SPEC.toml --out DIR --dry-run"
+        ),
     )
     p.add_argument("spec", nargs="?", help="the sweep spec (TOML)")
-    p.add_argument("--out", help="the sweep directory")
+    p.add_argument("--out", metavar="DIR", help="the sweep directory (required, unless --list)")
     p.add_argument("--workers", type=int, default=None, help="worker processes / Ray CPUs (default: all cores)")
     p.add_argument("--backend", choices=("local", "ray"), default="local", help="process pool (default) or Ray")
-    p.add_argument("--address", default=None, help="with --backend ray: join this cluster (e.g. auto, HOST:6379)")
+    p.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: join this cluster, e.g. auto or HOST:6379 (default: start a local one)",
+    )
     p.add_argument("--resume", action="store_true", help="continue the sweep in DIR; finished units are kept")
     p.add_argument(
         "--max-units",

@@ -404,9 +404,14 @@ def register(subparsers) -> None:
         help="turn a sweep directory into a figure + table report (statistics over seeds)",
         description="Read DIR/manifest.json and DIR/results.csv; write report.md, report.html, summary.csv "
         "and figures to DIR/report (or --out).",
+        epilog=(
+            "examples:\n"
+            "  asrn report runs/fig5-small\n"
+            "  asrn report runs/fig5-small --out /tmp/fig5-report --resamples 500 --force"
+        ),
     )
-    p.add_argument("dir", help="a sweep directory written by `asrn sweep`")
-    p.add_argument("--out", default=None, help="where to write the report (default DIR/report)")
+    p.add_argument("dir", metavar="DIR", help="a sweep directory written by `asrn sweep`")
+    p.add_argument("--out", default=None, metavar="DIR", help="where to write the report (default DIR/report)")
     p.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples per interval (default 2000)")
     p.add_argument("--force", action="store_true", help="replace a report an earlier run wrote there")
     p.set_defaults(func=_main)

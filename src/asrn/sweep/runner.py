@@ -21,7 +21,6 @@ from __future__ import annotations
 import errno
 import hashlib
 import importlib
-import math
 import os
 import sys
 import time
@@ -227,10 +226,15 @@ def _progress(total: int, done: int, enabled: bool, spec: SweepSpec):
 
 
 def summary_line(summary: SweepSummary) -> str:
-    rate = summary.ran / summary.seconds if summary.seconds > 0 and summary.ran else math.nan
+    """What a sweep did, in one line: what it kept from an earlier pass, what it ran and how fast."""
+    if summary.ran == 0:
+        how = "resumed: nothing left to run" if summary.reused else "nothing to run"
+    else:
+        rate = f"{summary.ran / summary.seconds:.2f}/s" if summary.seconds > 0 else "in no measurable time"
+        how = f"resumed; {rate}" if summary.reused else rate
     return (
-        f"{summary.total} units: {summary.reused} already finished, {summary.ran} run"
-        f" ({rate:.2f}/s), {summary.failed} failed; {summary.seconds:.1f} s; table {os.fspath(summary.table)}"
+        f"{summary.total} units: {summary.reused} already finished, {summary.ran} run ({how}), "
+        f"{summary.failed} failed; {summary.seconds:.1f} s; table {os.fspath(summary.table)}"
     )
 
 

@@ -21,13 +21,22 @@ def register(subparsers: Any) -> None:
         help="the manipulative consultant: a deep learner on the deep broken-armed bandit (needs asrn[deep])",
         description="Train many seeds of each variant on the deep bandit (discrete for dqn/ppo/a2c, continuous "
         "for sac/td3); rerun the same command to resume an interrupted run.",
+        epilog=(
+            "examples:\n"
+            "  asrn consultant --algo dqn --variant none uniform asrn --seeds 20 --out runs/consultant-dqn\n"
+            "  asrn consultant --algo dqn --variant none --sigma 0 --seeds 10 --out runs/sanity   # the sanity check\n"
+            "  asrn consultant --engine jax --algo ppo --seeds 1000 --out runs/consultant-jax\n"
+            "  asrn consultant --smoke --out /tmp/consultant-smoke   # seconds; its numbers mean nothing"
+        ),
     )
     p.add_argument("--algo", choices=ALGO_NAMES, default="dqn", help="the learner (default dqn)")
     p.add_argument("--variant", choices=VARIANTS, nargs="+", default=list(DEFAULT_VARIANTS),
                    help="variants to run (default: none uniform asrn; qrdqn with dqn only)")  # fmt: skip
-    p.add_argument("--seeds", type=int, default=20, help="seeds per variant (default 20)")
-    p.add_argument("--seed-start", type=int, default=0, help="the first seed (default 0): seeds S .. S+N-1")
-    p.add_argument("--out", required=True, help="output folder (an interrupted run resumes from it)")
+    p.add_argument("--seeds", type=int, default=20, metavar="N", help="seeds per variant (default 20)")
+    p.add_argument(
+        "--seed-start", type=int, default=0, metavar="S", help="the first seed (default 0): seeds S .. S+N-1"
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (an interrupted run resumes from it)")
     p.add_argument("--sigma", type=float, default=None, help="interesting reward std (default 10; 0: the sanity check)")
     p.add_argument("--steps", type=int, default=None, help="training steps per run (default: the algorithm's)")
     p.add_argument("--noise-timing", choices=("replay", "store"), default="replay", help="ASRN noise timing")
@@ -43,7 +52,8 @@ def register(subparsers: Any) -> None:
                    help="jax engine: the dose-response study (asrn c*N_b vs uniform c*sigma_matched, c in "
                    "0..4) for these algorithms (default: dqn ppo)")  # fmt: skip
     p.add_argument("--compare", nargs="+", default=None, metavar="DIR",
-                   help="with --dose-response: SB3 consultant folders to cross-check none, asrn against")  # fmt: skip
+                   help="with --dose-response: SB3 consultant folders to cross-check none, asrn against "
+                   "(default: none)")  # fmt: skip
     p.set_defaults(func=main)
 
 

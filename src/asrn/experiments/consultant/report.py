@@ -63,9 +63,21 @@ def improvement(entries: dict[str, dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+MIN_POWER_SEEDS = 3
+"""Below this many seeds per variant no power sentence is written."""
+
+
 def detectable(entries: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """The smallest differences this design detects (two-sided 5% test, 80% power, normal approximation)."""
     n = min(e["n_seeds"] for e in entries.values())
+    if n < MIN_POWER_SEEDS:  # a between-seed spread from one or two seeds says nothing
+        return {
+            "n_seeds": n,
+            "sentence": (
+                f"With {n} seed{'s' if n != 1 else ''} per variant no difference can be resolved; "
+                f"the design's power is stated from {MIN_POWER_SEEDS} seeds on."
+            ),
+        }
     scores = [np.array(e["scores"]) for e in entries.values()]
     sd = float(np.sqrt(np.mean([s.var(ddof=1) if s.size > 1 else 0.0 for s in scores])))
     score_diff = detectable_difference(sd, n)
@@ -127,7 +139,7 @@ def write_report(outdir: OutputDir) -> dict[str, Any]:
 def summary_lines(summary: dict[str, Any]) -> list[str]:
     """The summary as a few lines of text (what the command prints)."""
     n = max(e["n_seeds"] for e in summary["variants"].values())
-    lines = [f"{summary['experiment']}, {n} seeds per variant"]
+    lines = [f"{summary['experiment']}, {n} seed{'s' if n != 1 else ''} per variant"]
     for variant, e in summary["variants"].items():
         s, q = e["success_fraction"], e["score_iqm"]
         line = (

@@ -173,7 +173,7 @@ def _comparisons(variants: dict[str, dict[str, Any]]) -> dict[str, Any]:
         }
         variants["asrn"]["probability_of_improvement"] = poi
     sizes = [x.size for x in scores.values() if x.size > 1]
-    if sizes:
+    if sizes and min(sizes) >= 3:  # a between-seed spread from one or two seeds says nothing
         pooled_sd = float(np.sqrt(np.mean([x.var(ddof=1) for x in scores.values() if x.size > 1])))
         n = min(sizes)
         out["detectable_difference_s"] = detectable_difference(pooled_sd, n)

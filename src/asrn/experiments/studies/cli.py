@@ -23,6 +23,13 @@ def register(subparsers) -> None:
             "Run the studies with the compiled simulator and write, per study, DIR/<study>/ (PNG, PDF, "
             "curves.csv, summary.json; rebooted: also agents.csv), then DIR/report.md and DIR/report.html."
         ),
+        epilog=(
+            "examples:\n"
+            "  asrn study all --out results/studies\n"
+            "  asrn study long-games --agents 200 --out /tmp/long-games\n"
+            "  asrn study rebooted --pulls 100000 --out /tmp/rebooted\n"
+            "  asrn study all --smoke --out /tmp/studies-smoke   # seconds; its numbers mean nothing"
+        ),
     )
     p.add_argument("study", choices=[*ALL_STUDIES, "all"], help="which study, or all")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -34,7 +41,11 @@ def register(subparsers) -> None:
         help="rebooted study only: pulls per game (default 1000000; --smoke: 10000)",
     )
     p.add_argument("--seed", default="0", metavar="S", help="root seed, an integer in [0, 2**63) (default 0)")
-    p.add_argument("--smoke", action="store_true", help="a seconds-long run: 50 agents, a tenth of the pulls")
+    p.add_argument(
+        "--smoke",
+        action="store_true",
+        help="a seconds-long run of the same code (50 agents, a tenth of the pulls): its numbers mean nothing",
+    )
     p.add_argument("--force", action="store_true", help="replace the files an earlier asrn run wrote in DIR")
     p.set_defaults(func=_main)
 
