@@ -69,11 +69,11 @@ def register(subparsers) -> None:
     """Add ``asrn demo`` to the command line."""
     p = subparsers.add_parser(
         "demo",
-        help="broken-armed bandit with and without ASRN (about 10 s)",
+        help="broken-armed bandit with and without ASRN (about 5 s)",
         description=(
             "The paper's broken-armed bandit (fig 2's parameters): 1000 trained agents, the same seed, "
             "without and with ASRN, on the numpy reference learner. Without ASRN every agent ends in the "
-            "Boring Areas Trap; with it about 80% stay on the interesting arm. About 10 s on a 2-core "
+            "Boring Areas Trap; with it about 80% stay on the interesting arm. About 5 s on a 2-core "
             "machine (it prints its own time)."
         ),
         epilog=(
