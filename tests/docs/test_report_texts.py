@@ -36,3 +36,11 @@ def test_html_report_renders_inline_markdown_and_keeps_code_literal(tmp_path):
     assert "<h1>T <code>x</code></h1>" in page and "<title>T x</title>" in page
     assert "<strong>bold</strong>, <em>em</em>, <code>&lt;b&gt;*not em*&lt;/b&gt;</code>, 2 * 3 * 4" in page
     assert "<td><code>v|w</code></td>" in page and "`" not in page
+
+
+def test_study_smoke_report_says_it_is_smoke(tmp_path, capsys):
+    assert main(["study", "many-boring", "--smoke", "--out", str(tmp_path / "s")]) == 0
+    capsys.readouterr()
+    md = (tmp_path / "s" / "report.md").read_text()
+    assert md.index("## Smoke run") < md.index("## many-boring") and "This is a smoke run" in md
+    assert "<strong>This is a smoke run</strong>" in (tmp_path / "s" / "report.html").read_text()

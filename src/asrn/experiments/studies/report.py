@@ -60,8 +60,17 @@ def verdicts(summary: dict[str, Any], study: str) -> list[str]:
     return lines
 
 
+SMOKE_NOTE = (
+    "**This is a smoke run** (`--smoke`: 50 agents, a tenth of the pulls). It checks that every study's code "
+    "runs; its fractions, from a few agents and short games, say nothing about the questions below. Run "
+    "`asrn study all` for that."
+)
+"""The first section of a report of ``asrn study --smoke``."""
+
+
 def write_studies_report(owner: OutputDir, studies: list[str], figures: dict[str, list[Path]]) -> tuple[Path, Path]:
     sections = []
+    smoke = False
     for study in studies:
         if study == "rebooted":
             from asrn.experiments.studies.rebooted import report_section
@@ -72,6 +81,9 @@ def write_studies_report(owner: OutputDir, studies: list[str], figures: dict[str
         text = QUESTIONS[study] + "\n\n" + "\n\n".join(verdicts(summary, study))
         pngs = [p for p in figures.get(study, []) if p.suffix == ".png"]
         sections.append(Section(title=study, text=text, figures=pngs, table=table(summary)))
+        smoke = smoke or bool(summary.get("smoke"))
+    if smoke:
+        sections.insert(0, Section(title="Smoke run", text=SMOKE_NOTE))
     owner.claim("report.md", "report.html")
     try:
         return write_report(owner.path, "Beyond the paper's limits: studies", sections)
