@@ -38,9 +38,16 @@ def take(tree: Any, i: int) -> Any:
     return jax.tree_util.tree_map(lambda x: x[i], tree)
 
 
-# Tiny runs: 400 steps, learning from step 100, one gradient step every 4 steps (75 updates).
+# Tiny runs (one hidden layer: a shorter compile): 400 steps, learning from step 100, one gradient
+# step every 4 steps (75 updates).
 TINY = dqn.DQNConfig(
-    steps=400, learning_starts=100, buffer_size=300, target_update_interval=50, net_width=16, curve_points=8
+    steps=400,
+    learning_starts=100,
+    buffer_size=300,
+    target_update_interval=50,
+    net_width=16,
+    net_depth=1,
+    curve_points=8,
 )
 K = 200  # ASRN's calibration, in learned transitions (75 updates x 32 = 2400 replayed samples)
 
@@ -133,7 +140,7 @@ def test_store_calibration_boundary():
 def test_cartpole_runs_unchanged():
     gymnax = pytest.importorskip("gymnax")
     env, params = gymnax.make("CartPole-v1")
-    cfg = dqn.DQNConfig(steps=400, learning_starts=100, buffer_size=300, net_width=16, curve_points=4)
+    cfg = dqn.DQNConfig(steps=400, learning_starts=100, buffer_size=300, net_width=16, net_depth=1, curve_points=4)
     out = make_train(cfg, env, params, None)(seeding.seed_keys(np.array([0, 1])), conditions("none", "none"))
     assert out.episode_returns.shape == (2, 4)
     assert np.isfinite(np.asarray(out.episode_returns[:, 0])).all()

@@ -35,8 +35,8 @@ def leaves(tree: Any) -> list[np.ndarray]:
     return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
 
 
-# Tiny runs: 8 rollouts of 64 steps, 2 epochs of 2 minibatches each.
-TINY = ppo.PPOConfig(steps=512, n_steps=64, batch_size=32, n_epochs=2, net_width=16, curve_points=8)
+# Tiny runs (one hidden layer: a shorter compile): 8 rollouts of 64 steps, 2 epochs of 2 minibatches.
+TINY = ppo.PPOConfig(steps=512, n_steps=64, batch_size=32, n_epochs=2, net_width=16, net_depth=1, curve_points=8)
 K = 100  # ASRN's calibration: the fit falls inside the third rollout (transitions 64..511 are learned)
 
 
