@@ -44,3 +44,23 @@ def test_study_smoke_report_says_it_is_smoke(tmp_path, capsys):
     md = (tmp_path / "s" / "report.md").read_text()
     assert md.index("## Smoke run") < md.index("## many-boring") and "This is a smoke run" in md
     assert "<strong>This is a smoke run</strong>" in (tmp_path / "s" / "report.html").read_text()
+
+
+def test_sweep_report_marks_a_resumed_sweep(tmp_path, capsys):
+    spec = tmp_path / "probe.toml"
+    spec.write_text(
+        'experiment = "probe"\nname = "p"\nseeds = { start = 0, count = 4 }\n'
+        "[params]\nfail_seed = 3\n[grid]\nscale = [1.0, 2.0]\n"
+    )
+    out = tmp_path / "s"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--no-progress"]) == 1  # seed 3 fails
+    assert main(["report", str(out)]) == 0
+    assert "Resumed" not in (out / "report" / "report.md").read_text()
+    capsys.readouterr()
+    # the failed units are rerun by a second pass, the six finished ones kept
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--no-progress", "--resume"]) == 1
+    assert "8 units: 6 already finished, 2 run (resumed;" in capsys.readouterr().out
+    assert main(["report", str(out), "--force"]) == 0
+    md = (out / "report" / "report.md").read_text()
+    assert "**Resumed**" in md and "6 units kept from an earlier pass, 2 run by a later one" in md
+    assert "<strong>Resumed</strong>" in (out / "report" / "report.html").read_text()

@@ -170,9 +170,8 @@ def plot_line(summary: MetricSummary, key: str, path: Path, owner: OutputDir | N
         ax.plot(xs, y, marker="o", color="C0", label=summary.main)
         ax.fill_between(xs, lo, hi, color="C0", alpha=0.25, label="95% interval")
     else:  # categories (on/off, names): no line between them, each its own point and interval
-        err = np.vstack([y - lo, hi - y])
-        ax.errorbar(xs, y, yerr=np.where(np.isfinite(err), err, 0.0), fmt="o", color="C0", capsize=5,
-                    label=f"{summary.main}, 95% interval")
+        err = np.nan_to_num(np.vstack([y - lo, hi - y]))
+        ax.errorbar(xs, y, yerr=err, fmt="o", color="C0", capsize=5, label=f"{summary.main}, 95% interval")
         ax.set_xticks(xs, labels)
         ax.set_xlim(-0.5, len(xs) - 0.5)
     ax.set_xlabel(key)
@@ -338,18 +337,26 @@ def _intro_section(manifest: dict[str, Any], rows: list[dict[str, Any]], n_resam
         "per cell: the cells are different settings, so no number is pooled across them. Every "
         "number is in summary.csv beside this report."
     )
-    if _is_smoke(spec):
-        intro.insert(
-            0,
-            "**This is a smoke sweep** (`smoke = true`): it checks that the units run; its numbers, from "
-            "runs of seconds, say nothing about the experiment.",
-        )
-    return Section("Sweep", text="\n\n".join(intro))
+    return Section("Sweep", text="\n\n".join([*_marks(manifest, spec), *intro]))
 
 
-def _is_smoke(spec: dict[str, Any]) -> bool:
-    """Whether the sweep's fixed parameters or any of its grid values set ``smoke``."""
-    return bool(spec["params"].get("smoke")) or any(bool(v) for v in spec["grid"].get("smoke", []))
+def _marks(manifest: dict[str, Any], spec: dict[str, Any]) -> list[str]:
+    """The first words for a smoke sweep and for a resumed one (a pass finished what an earlier one left)."""
+    marks = []
+    if bool(spec["params"].get("smoke")) or any(bool(v) for v in spec["grid"].get("smoke", [])):
+        smoke = "it checks that the units run; its numbers, from runs of seconds, say nothing about the experiment"
+        marks.append(f"**This is a smoke sweep** (`smoke = true`): {smoke}.")
+    passes = manifest.get("passes")
+    for i, p in enumerate(passes if isinstance(passes, list) else []):
+        kept, ran = (p.get("kept"), p.get("ran")) if isinstance(p, dict) else (None, None)
+        if isinstance(kept, int) and isinstance(ran, int) and kept > 0 and (ran > 0 or i == 0):
+            marks.append(
+                f"**Resumed**: the table was completed over more than one pass of `asrn sweep` ({kept} units kept "
+                f"from an earlier pass, {ran} run by a later one, with `--resume`); it is the table an "
+                "uninterrupted sweep writes."
+            )
+            break
+    return marks
 
 
 def _metric_section(s: MetricSummary, grid: list[str], owner: OutputDir, figure: str | None):
@@ -404,11 +411,8 @@ def register(subparsers) -> None:
         help="turn a sweep directory into a figure + table report (statistics over seeds)",
         description="Read DIR/manifest.json and DIR/results.csv; write report.md, report.html, summary.csv "
         "and figures to DIR/report (or --out).",
-        epilog=(
-            "examples:\n"
-            "  asrn report runs/fig5-small\n"
-            "  asrn report runs/fig5-small --out /tmp/fig5-report --resamples 500 --force"
-        ),
+        epilog="examples:\n  asrn report runs/fig5-small\n"
+        "  asrn report runs/fig5-small --out /tmp/fig5-report --resamples 500 --force",
     )
     p.add_argument("dir", metavar="DIR", help="a sweep directory written by `asrn sweep`")
     p.add_argument("--out", default=None, metavar="DIR", help="where to write the report (default DIR/report)")

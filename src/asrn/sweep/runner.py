@@ -153,6 +153,9 @@ def _run_locked(
         manifest = store.read_manifest(out)
         manifest["columns"] = types
         manifest["results"] = {"sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(), "rows": len(units)}
+        # Each pass that wrote the table: how many units it kept from earlier passes, how many it ran
+        # (the report says when a sweep was resumed).
+        manifest["passes"] = [*manifest.get("passes", []), {"kept": len(reused), "ran": len(todo)}]
         owner.write_json("manifest.json", manifest)
     except OSError as err:
         raise SweepWriteError(_write_failure(err, out / "results.csv", len(units))) from None
