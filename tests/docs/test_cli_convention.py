@@ -77,3 +77,13 @@ def test_same_names_for_same_things(name):
         assert opts["--out"].metavar == "DIR", f"asrn {name} --out shows {opts['--out'].metavar!r}, not DIR"
     for wrong in ("--output", "--outdir", "--overwrite", "--quiet-progress", "--n-seeds", "--seed-count"):
         assert wrong not in opts
+
+
+def test_the_conventions_page_names_only_options_that_exist():
+    import re
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[2] / "docs" / "reference" / "conventions.md").read_text()
+    named = set(re.findall(r"^\| `(--[a-z-]+)`", page, flags=re.M))
+    existing = {opt for sub in COMMANDS.values() for opt in _options(sub)}
+    assert named and named <= existing, f"named on the page but taken by no command: {sorted(named - existing)}"
