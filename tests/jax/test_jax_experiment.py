@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -201,11 +202,13 @@ def test_the_command_line_dispatches_to_the_jax_engine(tmp_path, monkeypatch, ca
     from asrn.cli import main
 
     monkeypatch.setattr(experiment, "JaxEngine", FakeEngine)
+    monkeypatch.setenv("XLA_FLAGS", "")  # the command sets one; restored after the test
     out = tmp_path / "run"
     argv = ["consultant", "--engine", "jax", "--smoke", "--seeds", "3", "--chunk", "2", "--no-progress",
             "--variant", "none", "asrn", "--out", str(out)]  # fmt: skip
     assert main(argv) == 0
     assert len(_rows(out / "seeds.csv")) == 6 and "JAX engine" in capsys.readouterr().out
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_multi_thread_eigen=false"
     assert main(["consultant", "--chunk", "2", "--out", str(tmp_path / "x")]) == 2
     assert "add --engine jax" in capsys.readouterr().err
     assert main(["consultant", "--engine", "jax", "--variant", "qrdqn", "--out", str(tmp_path / "y")]) == 2

@@ -336,6 +336,8 @@ class JaxEngine:
 
 
 _PROGRAMS: dict[tuple[JaxConsultantConfig, int], Program] = {}
+PPO_SLICE = 25
+"""Runs per call of the PPO program (see :class:`_JaxProgram`)."""
 _CODE: dict[str, str] = {}
 
 
@@ -347,6 +349,10 @@ class _JaxProgram:
         from asrn.jax.seeding import seed_keys
 
         self.batch = batch
+        # PPO trains a batch in calls of PPO_SLICE runs (one compile for every batch; a run depends
+        # on its key alone): its orthogonal init's batched QR is where jaxlib's CPU kernels can
+        # deadlock (see cpu_flags), and these calls are the shape the dose-response ran.
+        self._slice = PPO_SLICE if config.algo == "ppo" and batch > PPO_SLICE and batch % PPO_SLICE == 0 else 0
         self._jax = jax
         self._scheme = scheme
         self._seed_keys = seed_keys
@@ -364,6 +370,12 @@ class _JaxProgram:
         self._score = jax.jit(jax.vmap(score_one))
 
     def run(self, seeds: np.ndarray, noise: np.ndarray) -> dict[str, np.ndarray]:
+        seeds, noise = np.asarray(seeds, dtype=np.int64), np.asarray(noise, dtype=np.float32)
+        step = self._slice or len(seeds)
+        parts = [self._run(seeds[i : i + step], noise[i : i + step]) for i in range(0, len(seeds), step)]
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def _run(self, seeds: np.ndarray, noise: np.ndarray) -> dict[str, np.ndarray]:
         jnp = self._jax.numpy
         keys = self._seed_keys(np.asarray(seeds, dtype=np.int64))
         n = np.asarray(noise, dtype=np.float32)
@@ -836,8 +848,20 @@ def config_from_args(args: Any) -> JaxConsultantConfig:
     return JaxConsultantConfig(**overrides)
 
 
+def cpu_flags() -> None:
+    """One intra-op thread for XLA's CPU kernels, unless ``XLA_FLAGS`` says otherwise; called before
+    the first computation. With Eigen's thread pool, PPO's batched orthogonal init (jaxlib's LAPACK
+    QR, which schedules its batch on that same pool) deadlocks on a 2-core machine: both pool threads
+    wait for work queued behind themselves. The runs' numbers are the same either way (checked on the
+    dose-response's first chunks, DQN and PPO: identical scores and noise sums)."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_multi_thread_eigen" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false").strip()
+
+
 def main(args: Any) -> int:
     """``asrn consultant --engine jax ...`` (and ``--dose-response``)."""
+    cpu_flags()
     if getattr(args, "dose_response", None) is not None:
         from asrn.jax.dose import main as dose_main
 
