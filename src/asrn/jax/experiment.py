@@ -336,7 +336,7 @@ class JaxEngine:
 
 
 _PROGRAMS: dict[tuple[JaxConsultantConfig, int], Program] = {}
-PPO_SLICE = 25
+PPO_SLICE = 1
 """Runs per call of the PPO program (see :class:`_JaxProgram`)."""
 _CODE: dict[str, str] = {}
 
@@ -349,10 +349,11 @@ class _JaxProgram:
         from asrn.jax.seeding import seed_keys
 
         self.batch = batch
-        # PPO trains a batch in calls of PPO_SLICE runs (one compile for every batch; a run depends
-        # on its key alone): its orthogonal init's batched QR is where jaxlib's CPU kernels can
-        # deadlock (see cpu_flags), and these calls are the shape the dose-response ran.
-        self._slice = PPO_SLICE if config.algo == "ppo" and batch > PPO_SLICE and batch % PPO_SLICE == 0 else 0
+        # PPO trains a batch one run per call (one compile for every batch; a run depends on its key
+        # alone): under vmap its orthogonal init is a batched QR, and jaxlib's CPU QR kernel splits
+        # a batch over the intra-op thread pool and waits for it; two of them at once (the policy's
+        # and the value's layers) hold both threads of a 2-core machine and wait forever.
+        self._slice = PPO_SLICE if config.algo == "ppo" and batch > PPO_SLICE else 0
         self._jax = jax
         self._scheme = scheme
         self._seed_keys = seed_keys
@@ -849,10 +850,9 @@ def config_from_args(args: Any) -> JaxConsultantConfig:
 
 
 def cpu_flags() -> None:
-    """One intra-op thread for XLA's CPU kernels, unless ``XLA_FLAGS`` says otherwise; called before
-    the first computation. With Eigen's thread pool, PPO's batched orthogonal init (jaxlib's LAPACK
-    QR, which schedules its batch on that same pool) deadlocks on a 2-core machine: both pool threads
-    wait for work queued behind themselves. The runs' numbers are the same either way (checked on the
+    """No Eigen thread pool for XLA's CPU kernels, unless ``XLA_FLAGS`` says otherwise; called before
+    the first computation (fewer threads waiting on each other on a small machine; PPO's batched QR,
+    see :class:`_JaxProgram`). The runs' numbers are the same either way (checked on the
     dose-response's first chunks, DQN and PPO: identical scores and noise sums)."""
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_multi_thread_eigen" not in flags:
