@@ -296,6 +296,28 @@ def _folder_lock(path: Path) -> Iterator[None]:
         os.close(fd)
 
 
+_COLLECTED: list[list[OutputDir]] = []
+"""The folders opened while :func:`settling_outputs` is active (innermost last)."""
+
+
+@contextlib.contextmanager
+def settling_outputs() -> Iterator[None]:
+    """Settle (:meth:`OutputDir.settle`) every folder opened inside the block when it ends,
+    however it ends: the command line wraps each command in it, so that no claimed path stays
+    pending because a command stopped between its claim and its write. A folder that cannot be
+    settled (gone, read-only) is left as it is: its pending entries are what a rerun with
+    ``--force`` relies on. A process killed outright settles nothing; write-ahead covers that."""
+    opened: list[OutputDir] = []
+    _COLLECTED.append(opened)
+    try:
+        yield
+    finally:
+        _COLLECTED.remove(opened)
+        for owner in opened:
+            with contextlib.suppress(OSError, UsageError):
+                owner.settle()
+
+
 class OutputDir:
     """The folder a command writes into (``--out``), and the list of what asrn wrote there.
 
@@ -330,6 +352,8 @@ class OutputDir:
         self._changed: dict[str, dict[str, Any] | None] = {}
         self._make_root()
         self._written = self._read_list()
+        if _COLLECTED:
+            _COLLECTED[-1].append(self)
 
     # -- checks ------------------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ import importlib
 import sys
 
 from asrn import __version__
-from asrn._io import UsageError, clean_terminal, os_error_message
+from asrn._io import UsageError, clean_terminal, os_error_message, settling_outputs
 
 COMMAND_MODULES = [
     "asrn.experiments.demo",
@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return int(args.func(args) or 0)
+        with settling_outputs():  # every claimed path that holds no file leaves the written list
+            return int(args.func(args) or 0)
     except (UsageError, ValueError) as err:
         print(clean_terminal(f"asrn {args.command}: error: {err}"), file=sys.stderr)
         return 2
