@@ -90,3 +90,21 @@ def test_reproduce_holds_the_folders_lock(tmp_path):
     code, _, err = cli(["reproduce", "fig4", "--out", str(out), "--smoke", "--no-progress"])
     assert code == 0, err
     assert not (out / LOCK_NAME).exists()
+
+
+def test_study_holds_the_folders_lock(tmp_path):
+    from hardening_support import cli, error_line
+
+    out = tmp_path / "studies"
+    out.mkdir()
+    proc = _holder(out)
+    try:
+        code, _, err = cli(["study", "changing", "--out", str(out), "--smoke"])
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert code == 2 and f"is in use by asrn probe-holder (process {proc.pid}" in error_line(err)
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]  # nothing written
+    code, _, err = cli(["study", "changing", "--out", str(out), "--smoke"])
+    assert code == 0, err
+    assert not (out / LOCK_NAME).exists()

@@ -79,15 +79,22 @@ def _pulls(args: argparse.Namespace) -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
-    from asrn._io import OutputDir, clean_terminal
-    from asrn.experiments.studies.plot import plot_study
-    from asrn.experiments.studies.report import write_studies_report
-    from asrn.experiments.studies.run import run_study
+    from asrn._io import OutputDir, locked_dir
 
     agents, seed = _options(args)
     pulls = _pulls(args)
     studies = list(ALL_STUDIES) if args.study == "all" else [args.study]
     owner = OutputDir(args.out, force=args.force)
+    with locked_dir(owner.path, command=f"asrn study {args.study}"):  # one command at a time writes into DIR
+        return _run(owner, studies, agents, seed, pulls, args.smoke)
+
+
+def _run(owner, studies: list[str], agents: int, seed: int, pulls, smoke: bool) -> int:
+    from asrn._io import clean_terminal
+    from asrn.experiments.studies.plot import plot_study
+    from asrn.experiments.studies.report import write_studies_report
+    from asrn.experiments.studies.run import run_study
+
     names = [f"{s}/{f}" for s in studies for f in ("curves.csv", "summary.json", f"{s}.png", f"{s}.pdf")]
     names += ["rebooted/agents.csv"] if "rebooted" in studies else []
     owner.claim(*names, "report.md", "report.html")
@@ -101,7 +108,7 @@ def _main(args: argparse.Namespace) -> int:
             run_rebooted(owner, agents=agents, pulls=pulls, seed=seed, progress=lambda s: print(s, flush=True))
             figures[study] = plot_rebooted(owner)
             continue
-        run_study(study, owner, agents=agents, seed=seed, smoke=args.smoke, progress=lambda s: print(s, flush=True))
+        run_study(study, owner, agents=agents, seed=seed, smoke=smoke, progress=lambda s: print(s, flush=True))
         figures[study] = plot_study(study, owner)
     md, html = write_studies_report(owner, studies, figures)
     print(clean_terminal(f"wrote {md} and {html} in {time.perf_counter() - start:.1f} s"))
