@@ -95,7 +95,7 @@ def test_the_graph_sees_deferred_and_relative_imports():
     assert any("asrn.experiments.registry" in targets for targets in graph.values())
 
 
-KNOWN = [["asrn.jax.dose", "asrn.jax.experiment"]]
+KNOWN: list[list[str]] = []
 """Cycles that arrived with code still being written and are to be broken there; each entry must
 still be a cycle (remove it once it is broken), and no other cycle may appear."""
 

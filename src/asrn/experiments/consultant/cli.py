@@ -68,7 +68,7 @@ def config_from_args(args: argparse.Namespace) -> ConsultantConfig:
 
 def main(args: argparse.Namespace) -> int:
     if args.engine == "jax" or args.dose_response is not None or args.chunk is not None or args.compare:
-        from asrn.jax.experiment import main as jax_main  # lazy: importing asrn never imports jax
+        from asrn.jax.cli import main as jax_main  # lazy: importing asrn never imports jax
 
         return jax_main(args)
     from asrn.experiments.consultant.experiment import run_consultant
