@@ -20,16 +20,15 @@ from __future__ import annotations
 
 import errno
 import hashlib
-import importlib
 import os
 import sys
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from asrn._io import DirBusyError, DirLock, OutputDir, clean_terminal
+from asrn._moved import moved_names
 from asrn.sweep import backends, store
 from asrn.sweep.spec import SweepSpec, Unit, parse_spec
 from asrn.sweep.store import SweepDirError
@@ -266,16 +265,4 @@ _MOVED = {
 }
 """Public names of this module before the split -> their module now."""
 _warned: set[str] = set()
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _MOVED:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    if name not in _warned:
-        _warned.add(name)
-        warnings.warn(
-            f"asrn.sweep.runner.{name} moved to {_MOVED[name]}.{name}; the old name will be removed",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-    return getattr(importlib.import_module(_MOVED[name]), name)
+__getattr__ = moved_names(__name__, _MOVED)

@@ -7,27 +7,11 @@ The old names stay importable from here, for scripts that use them: each warns o
 
 from __future__ import annotations
 
-import warnings
-from typing import Any
+from asrn._moved import moved_names
 
-_MOVED = ("FIG2", "Fig2Parameters")
 _warned: set[str] = set()
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _MOVED:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    if name not in _warned:
-        _warned.add(name)
-        warnings.warn(
-            f"asrn.experiments.bandit.fig2.{name} moved to asrn.envs.bandit.{name}; import it from there",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-    from asrn.envs import bandit
-
-    return getattr(bandit, name)
+__getattr__ = moved_names(__name__, {"FIG2": "asrn.envs.bandit", "Fig2Parameters": "asrn.envs.bandit"})
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_MOVED])
+    return sorted([*globals(), "FIG2", "Fig2Parameters"])

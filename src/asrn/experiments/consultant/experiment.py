@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from asrn._io import OutputDir, UsageError, locked_dir, read_json
+from asrn._moved import moved_names
 from asrn.experiments.consultant.config import CHOICES, ConsultantConfig, curve_columns
 from asrn.experiments.consultant.report import write_report
 from asrn.experiments.deep import matched_sigma
@@ -244,17 +245,8 @@ _MOVED = {"load_runs": "asrn.experiments.consultant.report"}
 """Names that lived here, still importable (with a DeprecationWarning, once)."""
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _MOVED:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-    import warnings
-
-    warnings.warn(
-        f"{__name__}.{name} moved to {_MOVED[name]}.{name}; import it from there", DeprecationWarning, stacklevel=2
-    )
-    value = globals()[name] = getattr(importlib.import_module(_MOVED[name]), name)
-    return value
+_warned: set[str] = set()
+__getattr__ = moved_names(__name__, _MOVED)
 
 
 __all__ = ["MATCHED_FILE", "run_consultant"]
