@@ -18,6 +18,7 @@ import numpy as np
 from numba import literally, njit, prange
 
 from asrn._scheme_kernels import bin_of
+from asrn.learners.fast._bins import count_at_or_below
 from asrn.learners.fast._kernel_fit import fit_into
 from asrn.learners.fast._rng import normal, seed_agent, uniform
 
@@ -216,13 +217,10 @@ def _pulls(full, two, lit_kind, seg, st, lr, rec, buf, edges, noise):
         r_used = r
         if noised:
             if n_bins <= PADDED_EDGES:
-                # The bin rule of bin_of over edges padded with +inf to a fixed length: a loop of
-                # constant trip count that compiles to a few vector compares (a loop of run-time
-                # length took most of ASRN's cost per pull: see the README). The padding is never
-                # <= a finite v, so the bin is the same.
-                b = 0
-                for j in range(1, PADDED_EDGES):
-                    b += edges[j] <= v
+                # The bin rule of bin_of over edges padded with +inf to a fixed length, edges 1..7
+                # and 8..15 each in one vector compare (_bins). The padding is never <= a finite v,
+                # so the bin is the same.
+                b = count_at_or_below(edges, 0, v, 0xFE) + count_at_or_below(edges, 8, v, 0xFF)
             else:
                 b = bin_of(v, edges, n_bins)
             if noise[b] > 0.0:
