@@ -422,11 +422,12 @@ def set_threads(n: int) -> None:
     numba.set_num_threads(check_int("threads", n, minimum=1))
 
 
-COMPILE_SECONDS = {"first": 30, "more": 8}
+COMPILE_SECONDS = {"first": 45, "more": 13}
 """About how long numba takes to compile an entry kernel: the first of a process (it compiles the
-parts every kernel shares: the fit, the generator, the parallel loop) and each further one. From
-CPU times measured with an empty cache on a loaded 2-core machine (77 s, then 18 s and 16 s; see
-``docs/results/studies/rebooted/README.md``), scaled to an idle core."""
+parts every kernel shares: the fit, the generator, the parallel loop) and each further one. Wall
+times measured with an empty cache on the idle 2-core machine (``benchmarks/bench_bandit.py``'s
+first calls: 40.8-50.9 s, then 11.6-15.1 s); a loaded machine takes longer (77 s, then 18 s and
+16 s of CPU, see ``docs/results/studies/rebooted/README.md``)."""
 
 
 def _cached(kernel) -> bool:

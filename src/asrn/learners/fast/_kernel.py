@@ -223,9 +223,14 @@ def _pulls(full, two, lit_kind, seg, st, lr, rec, buf, edges, noise):
                 b = count_at_or_below(edges, 0, v, 0xFE) + count_at_or_below(edges, 8, v, 0xFF)
             else:
                 b = bin_of(v, edges, n_bins)
-            if noise[b] > 0.0:
-                z, s0, s1, s2, s3 = normal(s0, s1, s2, s3)
-                r_used = r + noise[b] * z
+            # The noise draw is made before the test and kept only where N_b > 0 (the generator
+            # moves on only then, as if drawn under the test): the draw waits on nothing, and a
+            # bin with no noise (the noisiest bin's N_b is 0) costs no mispredicted branch.
+            z, n0, n1, n2, n3 = normal(s0, s1, s2, s3)
+            n_b = noise[b]
+            drawn = n_b > 0.0
+            s0, s1, s2, s3 = (n0, n1, n2, n3) if drawn else (s0, s1, s2, s3)
+            r_used = r + n_b * z if drawn else r
         if recording:
             vbuf[count % cap] = v
             rbuf[count % cap] = r

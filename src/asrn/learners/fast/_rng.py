@@ -23,6 +23,9 @@ _GOLDEN = _U64(0x9E3779B97F4A7C15)
 _MIX1 = _U64(0xBF58476D1CE4E5B9)
 _MIX2 = _U64(0x94D049BB133111EB)
 _TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+_TO_SIGNED = 2.0 * _TO_UNIT
+"""2**-52: ``x * 2**-52 - 1`` is exactly ``2 * (x * 2**-53) - 1`` (scalings by powers of two are
+exact), a uniform on [-1, 1) in one multiply."""
 
 
 def ziggurat_tables(layers: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -116,7 +119,7 @@ def normal(s0, s1, s2, s3):
     """
     bits, s0, s1, s2, s3 = next_bits(s0, s1, s2, s3)
     i = np.intp(bits & _U64(0xFF))
-    u = 2.0 * (float(bits >> _U64(11)) * _TO_UNIT) - 1.0
+    u = float(bits >> _U64(11)) * _TO_SIGNED - 1.0
     if abs(u) < _ZRATIO[i]:
         return u * _ZX[i], s0, s1, s2, s3
     return _normal_slow(i, u, s0, s1, s2, s3)
@@ -143,7 +146,7 @@ def _normal_slow(i, u, s0, s1, s2, s3):
             return x, s0, s1, s2, s3
         bits, s0, s1, s2, s3 = next_bits(s0, s1, s2, s3)
         i = np.intp(bits & _U64(0xFF))
-        u = 2.0 * (float(bits >> _U64(11)) * _TO_UNIT) - 1.0
+        u = float(bits >> _U64(11)) * _TO_SIGNED - 1.0
         if abs(u) < zratio[i]:
             return u * zx[i], s0, s1, s2, s3
 
