@@ -28,13 +28,15 @@ def test_the_message_comes_before_a_compile_and_not_after():
     from asrn.envs.bandit import BanditArms
 
     simulate(TabularConfig(), BanditArms(0.0, 0.0, 1.0, 10.0), 2, 20)
-    loaded = _kernel.KERNELS[(False, True, False)]
+    loaded = _kernel.KERNELS[(False, True, False, False)]
     assert loaded.overloads
     out = io.StringIO()
     assert not announce_compile(loaded, out) and out.getvalue() == ""
 
 
 def test_each_kind_of_run_has_its_own_kernel():
-    assert len(set(map(id, _kernel.KERNELS.values()))) == len(_kernel.KERNELS) == 6
-    assert _kernel.kernel_for(False, True, False) is _kernel.KERNELS[(False, True, False)]
-    assert _kernel.kernel_for(True, True, False) is _kernel.KERNELS[(True, True, True)]  # full: scheme compiled in
+    assert len(set(map(id, _kernel.KERNELS.values()))) == len(_kernel.KERNELS) == 12
+    assert _kernel.kernel_for(False, True, False) is _kernel.KERNELS[(False, True, False, False)]
+    # Full records compile with the scheme either way.
+    assert _kernel.kernel_for(True, True, False) is _kernel.KERNELS[(True, True, True, False)]
+    assert _kernel.kernel_for(False, False, True, True) is _kernel.KERNELS[(False, False, True, True)]

@@ -239,7 +239,6 @@ def _pack_learner(config: TabularConfig, q_init: np.ndarray) -> kn.Learner:
         config.gamma,
         config.epsilon,
         config.epsilon_decay,
-        config.bootstrap == "max",
         _INITS[config.init],
         config.init_scale,
         q_init,
@@ -409,7 +408,7 @@ def simulate(
     # machine a thread that is descheduled then holds up only a few blocks. The partition into
     # blocks, and so every number, stays the same.
     full = bool(rec.windows.shape[0]) or mode == 2 or packed_arms.drift > 0.0 or bool(track_best)
-    kernel = kn.kernel_for(full, cells[0].k == 2, asrn is not None)
+    kernel = kn.kernel_for(full, cells[0].k == 2, asrn is not None, config.bootstrap == "max")
     announce_compile(kernel)
     with numba.parallel_chunksize(_CHUNK):
         kernel(n_pulls, _pack_learner(config, q_init), packed_arms, _pack_scheme(asrn), streams, rec)

@@ -39,7 +39,6 @@ class Learner(NamedTuple):
     gamma: float
     eps0: float
     decay: float
-    boot_max: bool
     init_mode: int
     init_scale: float
     q_init: np.ndarray
@@ -129,25 +128,27 @@ def _row(x, i):
 
 
 @njit
-def _pulls(full, two, lit_kind, seg, st, lr, rec, buf, edges, noise):
+def _pulls(full, two, lit_kind, boot_max, seg, st, lr, rec, buf, edges, noise):
     """Pulls ``t0 .. t1 - 1`` of one segment kind: the one pull-and-update of every phase.
 
     ``seg`` is ``(kind, t0, t1, blk, a, drift, n_bins)``: the segment, the agent's block and local
     index, the arms' drift and the scheme's bins; ``st`` is the agent's state ``(eps, s0, s1, s2,
     s3, best, best_mu, count, alpha, n_right, gain)``, returned updated.
 
-    Three arguments are compile-time constants (numba compiles one version per combination that
+    Four arguments are compile-time constants (numba compiles one version per combination that
     :func:`_run_agent` calls): ``full`` adds what the common runs do not need (pull windows,
     traces, drift and the best-arm records); ``two`` compiles the two-armed case apart, its Q
     table and arms in registers; ``lit_kind`` is the segment kind itself (a loop of rewards passed
     unchanged has none of the scheme's work, a noised one does not test whether it records), or
-    :data:`ANY_KIND` (the ``full`` versions: the kind read at run time, a predicted branch). Arrays
-    are taken out of the tuples once, before the loop, and the loop calls no function that takes an
+    :data:`ANY_KIND` (the ``full`` versions: the kind read at run time, a predicted branch);
+    ``boot_max`` bootstraps from the best arm, else from the pulled one. Arrays are taken out of
+    the tuples once, before the loop, and the loop calls no function that takes an
     array: numba would count references to it on every pull.
     """
     literally(full)
     literally(two)
     literally(lit_kind)
+    literally(boot_max)
     kind, t0, t1, blk, a, drift, n_bins = seg
     if lit_kind != ANY_KIND:
         kind = lit_kind
@@ -155,7 +156,7 @@ def _pulls(full, two, lit_kind, seg, st, lr, rec, buf, edges, noise):
     q, mu, sd, vbuf, rbuf = buf
     k = 2 if two else q.shape[0]
     cap = vbuf.shape[0]
-    gamma, boot_max, decay, eps_min = lr.gamma, lr.boot_max, lr.decay, lr.eps_min
+    gamma, decay, eps_min = lr.gamma, lr.decay, lr.eps_min
     noised = kind >= NOISED
     recording = kind == RECORD or kind == NOISED_RECORD
     mode, stride, track_best = rec.mode, rec.stride, full and rec.track_best
@@ -350,15 +351,17 @@ def _init_agent(g, cell, lr, seeds, q):
 
 
 @njit
-def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, full, two, on):
+def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, full, two, on, boot_max):
     """All pulls of agent ``a`` (local index): segments of constant phase and piece.
 
-    ``full``, ``two`` and ``on`` (ASRN on) are compile-time constants chosen by the entry kernel
-    (:data:`KERNELS`), so that only the variants of :func:`_pulls` a run needs are compiled.
+    ``full``, ``two``, ``on`` (ASRN on) and ``boot_max`` are compile-time constants chosen by the
+    entry kernel (:data:`KERNELS`), so that only the variants of :func:`_pulls` a run needs are
+    compiled.
     """
     literally(full)
     literally(two)
     literally(on)
+    literally(boot_max)
     q, mu, sd, vbuf, rbuf = buf
     k = q.shape[0]
     g = seeds.agent_offset + a
@@ -383,27 +386,27 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, ful
         seg = (kind, t, end, blk, a, arms.drift, sc.n_bins)
         if full:
             if two:
-                st = _pulls(True, True, ANY_KIND, seg, st, lr, rec, buf, edges, noise)
+                st = _pulls(True, True, ANY_KIND, boot_max, seg, st, lr, rec, buf, edges, noise)
             else:
-                st = _pulls(True, False, ANY_KIND, seg, st, lr, rec, buf, edges, noise)
+                st = _pulls(True, False, ANY_KIND, boot_max, seg, st, lr, rec, buf, edges, noise)
         elif not on or kind == PLAIN:
             if two:
-                st = _pulls(False, True, PLAIN, seg, st, lr, rec, buf, edges, noise)
+                st = _pulls(False, True, PLAIN, boot_max, seg, st, lr, rec, buf, edges, noise)
             else:
-                st = _pulls(False, False, PLAIN, seg, st, lr, rec, buf, edges, noise)
+                st = _pulls(False, False, PLAIN, boot_max, seg, st, lr, rec, buf, edges, noise)
         elif two:
             if kind == NOISED:
-                st = _pulls(False, True, NOISED, seg, st, lr, rec, buf, edges, noise)
+                st = _pulls(False, True, NOISED, boot_max, seg, st, lr, rec, buf, edges, noise)
             elif kind == RECORD:
-                st = _pulls(False, True, RECORD, seg, st, lr, rec, buf, edges, noise)
+                st = _pulls(False, True, RECORD, boot_max, seg, st, lr, rec, buf, edges, noise)
             else:
-                st = _pulls(False, True, NOISED_RECORD, seg, st, lr, rec, buf, edges, noise)
+                st = _pulls(False, True, NOISED_RECORD, boot_max, seg, st, lr, rec, buf, edges, noise)
         elif kind == NOISED:
-            st = _pulls(False, False, NOISED, seg, st, lr, rec, buf, edges, noise)
+            st = _pulls(False, False, NOISED, boot_max, seg, st, lr, rec, buf, edges, noise)
         elif kind == RECORD:
-            st = _pulls(False, False, RECORD, seg, st, lr, rec, buf, edges, noise)
+            st = _pulls(False, False, RECORD, boot_max, seg, st, lr, rec, buf, edges, noise)
         else:
-            st = _pulls(False, False, NOISED_RECORD, seg, st, lr, rec, buf, edges, noise)
+            st = _pulls(False, False, NOISED_RECORD, boot_max, seg, st, lr, rec, buf, edges, noise)
         if fit_after and end == phase_end:
             _fit(vbuf, rbuf, st[7], sc, edges, noise)
             if sc.refit != WINDOW:
@@ -421,64 +424,108 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, ful
     rec.agent_gain[a] = st[10]
 
 
-# One entry kernel per combination of the compile-time flags (full records, two arms, ASRN on):
-# a run compiles, or loads from numba's cache, only the one it uses (each compiles in seconds,
-# all of them together took ~25 s on a first run). Their bodies are the same loop over blocks.
+# One entry kernel per combination of the compile-time flags (full records, two arms, ASRN on,
+# bootstrap from the best arm): a run compiles, or loads from numba's cache, only the one it uses.
+# Their bodies are the same loop over blocks. The bootstrap is a flag of its own because, read at
+# run time, it compiles to a select that keeps every pull waiting on max Q even when Q of the
+# pulled arm is the target (the reference program's bootstrap, every figure of the paper).
 
 
 @njit(parallel=True, cache=True)
 def _kernel_k_off(n_pulls, lr, arms, sc, seeds, rec):
     for blk in prange(_n_blocks(rec)):
-        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, False)
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, False, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_k_off_max(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, False, True)
 
 
 @njit(parallel=True, cache=True)
 def _kernel_k_on(n_pulls, lr, arms, sc, seeds, rec):
     for blk in prange(_n_blocks(rec)):
-        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, True)
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, True, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_k_on_max(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, False, True, True)
 
 
 @njit(parallel=True, cache=True)
 def _kernel_2_off(n_pulls, lr, arms, sc, seeds, rec):
     for blk in prange(_n_blocks(rec)):
-        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, False)
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, False, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_2_off_max(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, False, True)
 
 
 @njit(parallel=True, cache=True)
 def _kernel_2_on(n_pulls, lr, arms, sc, seeds, rec):
     for blk in prange(_n_blocks(rec)):
-        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, True)
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, True, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_2_on_max(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, False, True, True, True)
 
 
 @njit(parallel=True, cache=True)
 def _kernel_k_full(n_pulls, lr, arms, sc, seeds, rec):
     for blk in prange(_n_blocks(rec)):
-        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, False, True)
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, False, True, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_k_full_max(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, False, True, True)
 
 
 @njit(parallel=True, cache=True)
 def _kernel_2_full(n_pulls, lr, arms, sc, seeds, rec):
     for blk in prange(_n_blocks(rec)):
-        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, True, True)
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, True, True, False)
+
+
+@njit(parallel=True, cache=True)
+def _kernel_2_full_max(n_pulls, lr, arms, sc, seeds, rec):
+    for blk in prange(_n_blocks(rec)):
+        _run_block(np.int64(blk), n_pulls, lr, arms, sc, seeds, rec, True, True, True, True)
 
 
 KERNELS = {
-    (False, False, False): _kernel_k_off,
-    (False, False, True): _kernel_k_on,
-    (False, True, False): _kernel_2_off,
-    (False, True, True): _kernel_2_on,
-    (True, False, True): _kernel_k_full,
-    (True, True, True): _kernel_2_full,
+    (False, False, False, False): _kernel_k_off,
+    (False, False, False, True): _kernel_k_off_max,
+    (False, False, True, False): _kernel_k_on,
+    (False, False, True, True): _kernel_k_on_max,
+    (False, True, False, False): _kernel_2_off,
+    (False, True, False, True): _kernel_2_off_max,
+    (False, True, True, False): _kernel_2_on,
+    (False, True, True, True): _kernel_2_on_max,
+    (True, False, True, False): _kernel_k_full,
+    (True, False, True, True): _kernel_k_full_max,
+    (True, True, True, False): _kernel_2_full,
+    (True, True, True, True): _kernel_2_full_max,
 }
-"""``(full, two, on) -> entry kernel``; full records compile with the scheme either way (on)."""
+"""``(full, two, on, bootstrap max) -> entry kernel``; full records compile with the scheme either way (on)."""
 
 
-def kernel_for(full: bool, two: bool, on: bool):
+def kernel_for(full: bool, two: bool, on: bool, boot_max: bool = False):
     """The entry kernel of a run: every agent of ``rec.q_final``, in blocks of ``rec.block_size``
     run in parallel; each block owns its rows of the partial sums, so the result does not depend on
     the threads. ``full``: pull windows, traces, drift or best-arm records; ``two``: two arms;
-    ``on``: ASRN on."""
-    return KERNELS[(bool(full), bool(two), bool(on) or bool(full))]
+    ``on``: ASRN on; ``boot_max``: the learner bootstraps from the best arm (``"max"``)."""
+    return KERNELS[(bool(full), bool(two), bool(on) or bool(full), bool(boot_max))]
 
 
 @njit(inline="always")
@@ -487,11 +534,12 @@ def _n_blocks(rec):
 
 
 @njit
-def _run_block(blk, n_pulls, lr, arms, sc, seeds, rec, full, two, on):
+def _run_block(blk, n_pulls, lr, arms, sc, seeds, rec, full, two, on, boot_max):
     """The agents of one block, one after the other, sharing the block's work arrays."""
     literally(full)
     literally(two)
     literally(on)
+    literally(boot_max)
     k = rec.q_final.shape[1]
     n_agents, bs = rec.q_final.shape[0], rec.block_size
     buf = (np.empty(k), np.empty(k), np.empty(k), np.empty(sc.capacity), np.empty(sc.capacity))
@@ -499,4 +547,4 @@ def _run_block(blk, n_pulls, lr, arms, sc, seeds, rec, full, two, on):
     edges = np.full(max(sc.n_bins, PADDED_EDGES), np.inf)
     noise = np.zeros(sc.n_bins)
     for a in range(blk * bs, min((blk + 1) * bs, n_agents)):
-        _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, full, two, on)
+        _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, full, two, on, boot_max)
