@@ -425,7 +425,7 @@ COMPILE_SECONDS = {"first": 45, "more": 13}
 """About how long numba takes to compile an entry kernel: the first of a process (it compiles the
 parts every kernel shares: the fit, the generator, the parallel loop) and each further one. Wall
 times measured with an empty cache on the idle 2-core machine (``benchmarks/bench_bandit.py``'s
-first calls: 40.8-50.9 s, then 11.6-15.1 s); a loaded machine takes longer (77 s, then 18 s and
+first calls over six runs: 38.2-50.9 s, then 10.6-15.1 s); a loaded machine takes longer (77 s, then 18 s and
 16 s of CPU, see ``docs/results/studies/rebooted/README.md``)."""
 
 

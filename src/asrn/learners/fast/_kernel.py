@@ -426,8 +426,9 @@ def _run_agent(a, blk, n_pulls, lr, arms, sc, seeds, rec, buf, edges, noise, ful
 
 # One entry kernel per combination of the compile-time flags (full records, two arms, ASRN on,
 # bootstrap from the best arm): a run compiles, or loads from numba's cache, only the one it uses.
-# Their bodies are the same loop over blocks. The bootstrap is a flag of its own because, read at
-# run time, it compiles to a select that keeps every pull waiting on max Q even when Q of the
+# Their bodies are the same loop over blocks, written out once per combination because numba
+# caches only functions defined at module level. The bootstrap is a flag of its own because, read
+# at run time, it compiles to a select that keeps every pull waiting on max Q even when Q of the
 # pulled arm is the target (the reference program's bootstrap, every figure of the paper).
 
 
