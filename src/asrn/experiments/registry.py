@@ -18,7 +18,9 @@ The experiments:
 - ``probe`` (:mod:`asrn.experiments.probe`): synthetic seeded draws that exercise a sweep's
   machinery (resume, failures, crashes, backends) in milliseconds: the one for trying sweeps out;
 - ``consultant`` and ``drive``: the deep experiments, when the ``deep`` extra is installed;
-- ``consultant-jax`` (:mod:`asrn.jax.experiment`): the consultant on the JAX engine (``jax`` extra).
+- ``consultant-jax`` (:mod:`asrn.jax.experiment`): the consultant on the JAX engine (``jax`` extra);
+- ``suite-chunk`` (:mod:`asrn.experiments.suite.sweep`): one chunk of seeds of ``asrn suite``,
+  the unit its ``--workers`` and ``--backend ray`` run (``jax`` extra).
 """
 
 from __future__ import annotations
@@ -145,6 +147,7 @@ EXPERIMENT_MODULES: dict[str, tuple[str, str | None]] = {
     "consultant": ("asrn.experiments.consultant", "deep"),
     "drive": ("asrn.experiments.drive", "deep"),
     "consultant-jax": ("asrn.jax.experiment", "jax"),
+    "suite-chunk": ("asrn.experiments.suite.sweep", "jax"),
 }
 """Name -> (the module that registers it, the extra it needs): every experiment of the package."""
 
