@@ -8,6 +8,11 @@ gradient clipped to norm ``max_grad_norm``, the target network copied every
 ``target_update_interval`` env steps. Time-limit truncations bootstrap from the episode's last
 observation, as SB3's buffer does (``handle_timeout_termination``).
 
+Any gymnax-interface environment with discrete actions trains: the buffer stores flat rows, the
+network sees the observation's shape (an MLP, or for an image the MinAtar paper's convolution,
+:func:`asrn.jax._nets.resolve_torso`). The settings of SB3 zoo (``gradient_steps=-1``,
+``learning_starts=0``, many gradient steps per block) are the config's fields.
+
 ASRN (SPEC 4) bins ``v = |y - Q(s, a)|``, ``y = r + gamma (1 - done) max_a' Q_target(s', a')``,
 computed with the raw reward under the networks that make the update, and replaces ``r`` by
 ``r' ~ Normal(r, std^2)`` (:mod:`asrn.jax.scheme`; the condition, ``NoiseParams``, is data):
@@ -21,7 +26,8 @@ computed with the raw reward under the networks that make the update, and replac
     moment; the buffer keeps ``r'``.
 
 One run is a ``lax.scan`` over blocks of ``train_freq`` env steps (an inner scan) each followed
-by a gradient step. Every schedule (epsilon, learning starts, the target copy, when to train) is a
+by the block's gradient steps (a ``lax.scan`` of them: a compile that does not grow with their
+number). Every schedule (epsilon, learning starts, the target copy, when to train) is a
 function of the scan index, which all seeds share, so under ``vmap`` a ``lax.cond`` on it stays a
 branch taken once for all seeds (a per-seed predicate would run both branches).
 """
@@ -29,6 +35,7 @@ branch taken once for all seeds (a per-seed predicate would run both branches).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -39,6 +46,7 @@ from jax.flatten_util import ravel_pytree
 
 from asrn._validate import check_choice, check_int, check_real
 from asrn.jax import _nets, seeding
+from asrn.jax._nets import TORSOS
 
 NOISE_TIMINGS = ("replay", "store")
 
@@ -58,7 +66,8 @@ class DQNConfig:
     train_freq: int = 4
     """Env steps between gradient steps."""
     gradient_steps: int = 1
-    """Gradient steps after every ``train_freq`` env steps."""
+    """Gradient steps after every ``train_freq`` env steps; ``-1``, as SB3's: as many as the block's
+    env steps (``train_freq``)."""
     target_update_interval: int = 250
     """Env steps between copies of the Q-network into the target network."""
     exploration_fraction: float = 0.5
@@ -68,14 +77,21 @@ class DQNConfig:
     max_grad_norm: float = 10.0
     net_width: int = 64
     net_depth: int = 2
+    """The MLP's hidden layers (``net_depth`` of ``net_width`` ReLU units; not used by the convolution)."""
+    torso: str = "auto"
+    """The network's torso: ``"auto"`` (the MinAtar paper's convolution for an image observation of
+    rank 3, else an MLP), ``"mlp"`` (any observation, flattened) or ``"conv"``."""
     noise_timing: str = "replay"
     """When ASRN draws its noise: ``"replay"`` (each replayed sample) or ``"store"`` (each stored transition)."""
     curve_points: int = 50
     """Stretches of equal env steps over which the logs (TD losses, episode returns) are averaged."""
 
     def __post_init__(self) -> None:
-        for name in ("steps", "buffer_size", "batch_size", "train_freq", "gradient_steps", "target_update_interval"):
+        for name in ("steps", "buffer_size", "batch_size", "train_freq", "target_update_interval"):
             check_int(name, getattr(self, name), minimum=1, strict=True)
+        check_int("gradient_steps", self.gradient_steps, minimum=-1, strict=True)
+        if self.gradient_steps == 0:
+            raise ValueError("gradient_steps must be >= 1, or -1 (as many as train_freq), got 0")
         check_int("learning_starts", self.learning_starts, minimum=0, strict=True)
         check_int("net_width", self.net_width, minimum=1, strict=True)
         check_int("net_depth", self.net_depth, minimum=0, strict=True)
@@ -87,6 +103,7 @@ class DQNConfig:
         check_real("gamma", self.gamma, low=0.0, high=1.0)
         check_real("max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
         check_choice("noise_timing", self.noise_timing, NOISE_TIMINGS)
+        check_choice("torso", self.torso, TORSOS)
         if self.steps % self.train_freq:
             raise ValueError(f"steps must be a multiple of train_freq ({self.train_freq}), got {self.steps}")
         if self.learning_starts >= self.steps:
@@ -99,11 +116,16 @@ class DQNConfig:
         return (self.net_width,) * self.net_depth
 
     @property
+    def n_gradient_steps(self) -> int:
+        """Gradient steps per block: ``gradient_steps``, or ``train_freq`` for ``-1``."""
+        return self.train_freq if self.gradient_steps == -1 else self.gradient_steps
+
+    @property
     def n_updates(self) -> int:
         """Gradient steps of the run (SB3: after every ``train_freq`` steps once past ``learning_starts``)."""
         blocks = self.steps // self.train_freq
         first = self.learning_starts // self.train_freq  # blocks k with (k + 1) * train_freq <= learning_starts
-        return (blocks - first) * self.gradient_steps
+        return (blocks - first) * self.n_gradient_steps
 
     def learned_transitions(self) -> int:
         """What ASRN's K counts over the run: replayed samples (``"replay"``) or transitions stored
@@ -134,6 +156,17 @@ class TrainOutput(NamedTuple):
     """i32[N, 2, curve_points]: learned transitions with action 0 / action 1 per stretch."""
     n_updates: jax.Array
     """i32[N]: gradient steps made."""
+    mean_episode_return: jax.Array
+    """f32[N]: the mean return of every training episode that ended in the run (the area under the
+    learning curve of ``episode_returns``, weighted by episodes; nan: none ended)."""
+    noise_sq_by_action: jax.Array
+    """f32[N, A]: sum of ``(r_used - r)^2`` over the learned transitions (what ASRN's ``K`` counts:
+    the replayed samples, or the stored transitions after ``learning_starts``) with each action;
+    zeros without a scheme."""
+    learned_by_action: jax.Array
+    """i32[N, A]: how many learned transitions had each action (their sum is
+    :meth:`DQNConfig.learned_transitions`); ``sqrt(noise_sq_by_action / learned_by_action)`` is the
+    RMS of the noise put on each action's rewards."""
 
 
 class _Carry(NamedTuple):
@@ -147,10 +180,14 @@ class _Carry(NamedTuple):
     env_state: Any
     scheme: Any
     logs: _nets.Logs
+    actions: _nets.ActionLogs
 
 
-def q_network(cfg: DQNConfig, n_actions: int) -> _nets.QNetwork:
-    return _nets.QNetwork(hidden=cfg.hidden, n_actions=n_actions)
+def q_network(cfg: DQNConfig, n_actions: int, obs_shape: tuple[int, ...] | None = None) -> _nets.QNetwork:
+    """The Q-network for observations of ``obs_shape`` (``None``: flat rows, an MLP); it takes flat rows."""
+    shape = () if obs_shape is None else tuple(obs_shape)
+    torso = _nets.resolve_torso(cfg.torso, shape)
+    return _nets.QNetwork(hidden=cfg.hidden, n_actions=n_actions, torso=torso, obs_shape=shape)
 
 
 def _n_actions_of(params: Any) -> int:
@@ -158,10 +195,21 @@ def _n_actions_of(params: Any) -> int:
     return int(leaves[-1].shape[-1])  # the last layer's bias
 
 
-def greedy_actions(cfg: DQNConfig, params: Any, obs: jax.Array) -> jax.Array:
-    """The greedy action (argmax of Q) of one seed's ``params`` for every row of ``obs`` [..., obs]."""
-    net = q_network(cfg, _n_actions_of(params))
-    return jnp.argmax(net.apply(params, jnp.asarray(obs, jnp.float32)), axis=-1).astype(jnp.int32)
+def greedy_actions(cfg: DQNConfig, params: Any, obs: jax.Array, obs_shape: tuple[int, ...] | None = None) -> jax.Array:
+    """The greedy action (argmax of Q) of one seed's ``params`` for every observation of ``obs``.
+
+    ``obs`` is ``[..., *obs_shape]``, or flat rows ``[..., obs]`` when ``obs_shape`` is ``None``
+    (a network with the convolution needs ``obs_shape``).
+    """
+    obs = jnp.asarray(obs, jnp.float32)
+    if obs_shape is not None:
+        obs = _nets.flat_rows(obs, tuple(obs_shape))
+    else:
+        obs_shape = obs.shape[-1:]
+        if "Conv_0" in params.get("params", params):
+            raise ValueError("greedy_actions needs obs_shape for a network with a convolution")
+    net = q_network(cfg, _n_actions_of(params), tuple(obs_shape))
+    return jnp.argmax(net.apply(params, obs), axis=-1).astype(jnp.int32)
 
 
 def epsilon(cfg: DQNConfig, t: jax.Array) -> jax.Array:
@@ -179,16 +227,20 @@ def make_train(
     *,
     compiler_options: dict[str, Any] | None = None,
 ):
-    """The jitted ``train(keys [N], noise: NoiseParams with leaves f32[N]) -> TrainOutput``.
+    """The jitted ``train(keys [N], noise: NoiseParams with leaves f32[N] | None) -> TrainOutput``.
 
-    ``scheme`` is an ``asrn.jax.scheme.SchemeParams`` (static; ``None``: no ASRN at all, the
-    plain DQN). The condition (none / asrn / uniform / a dose) is the ``noise`` argument, one value
-    per seed, so one compile serves every condition; with ``scheme=None`` it is ignored.
+    ``env`` is any environment with gymnax's interface and a discrete action space (a Gymnasium
+    one is refused: ``gymnax.make`` gives the JAX ports). ``scheme`` is an
+    ``asrn.jax.scheme.SchemeParams`` (static; ``None``: no ASRN at all, the plain DQN). The
+    condition (none / asrn / uniform / a dose) is the ``noise`` argument, one value per seed, so
+    one compile serves every condition; with ``scheme=None`` it is ignored and may be ``None``.
+    ``keys`` are typed ``jax.random`` keys (:func:`asrn.jax.seeding.seed_keys`).
     ``compiler_options`` go to :func:`jax.jit` (XLA options, e.g. a lower
     ``xla_backend_optimization_level`` for a faster compile of a short run).
     """
     if not isinstance(cfg, DQNConfig):
         raise ValueError(f"cfg must be a DQNConfig, got {type(cfg).__name__}")
+    _nets.check_env(env, env_params)
     sch = None
     if scheme is not None:
         from asrn.jax import scheme as sch
@@ -196,15 +248,16 @@ def make_train(
         if not isinstance(scheme, sch.SchemeParams):
             raise ValueError(f"scheme must be an asrn.jax.scheme.SchemeParams or None, got {type(scheme).__name__}")
     n_act = _nets.n_actions(env, env_params)
+    shape = _nets.obs_shape(env, env_params)
     obs_dim = _nets.obs_size(env, env_params)
-    net = q_network(cfg, n_act)
+    net = q_network(cfg, n_act, shape)
     _, unravel = ravel_pytree(net.init(jax.random.key(0), jnp.zeros((obs_dim,), jnp.float32)))
     tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate, eps=1e-8))
     bandit = _nets.is_deep_bandit(env)
     store_noise = sch is not None and cfg.noise_timing == "store"
     replay_noise = sch is not None and cfg.noise_timing == "replay"
     points, tf, batch = cfg.curve_points, cfg.train_freq, cfg.batch_size
-    n_blocks = cfg.steps // tf
+    n_blocks, n_grad = cfg.steps // tf, cfg.n_gradient_steps
     first_update = cfg.learning_starts // tf  # the block of the first gradient step
     targets_at = cfg.target_update_interval
 
@@ -224,7 +277,7 @@ def make_train(
         action = jnp.where(explore, random_action, greedy)
         st = _nets.env_step(env, k_step, carry.env_state, action, env_params)
         terminal = st.terminated.astype(jnp.float32)
-        reward, scheme_state = st.reward, carry.scheme
+        reward, scheme_state, actions = st.reward, carry.scheme, carry.actions
         if store_noise:
 
             def noised(state):
@@ -237,11 +290,15 @@ def make_train(
             scheme_state, reward = jax.lax.cond(
                 t >= cfg.learning_starts, noised, lambda state: (state, st.reward), scheme_state
             )
+        if cfg.noise_timing == "store":  # a stored transition after learning_starts is a learned one
+            actions = _nets.log_actions(actions, action[None], (reward - st.reward)[None], t >= cfg.learning_starts)
         row = jnp.concatenate([carry.obs, st.final_obs, jnp.stack([action.astype(jnp.float32), reward, terminal])])
         buffer = jax.lax.dynamic_update_slice(carry.buffer, row[None], (t % cfg.buffer_size, 0))
         done = st.terminated | st.truncated
         logs = _nets.log_episode(carry.logs, _nets.stretch(t, cfg.steps, points), st.reward, done)
-        return carry._replace(buffer=buffer, obs=st.obs, env_state=st.state, scheme=scheme_state, logs=logs)
+        return carry._replace(
+            buffer=buffer, obs=st.obs, env_state=st.state, scheme=scheme_state, logs=logs, actions=actions
+        )
 
     def gradient_step(carry: _Carry, u: jax.Array, n_stored: jax.Array, k_sample, k_noise, noise, k_log) -> _Carry:
         high = jnp.minimum(n_stored, cfg.buffer_size)
@@ -251,18 +308,21 @@ def make_train(
         y = td_target(carry.target, reward, next_obs, terminal)
         # One forward pass gives both v = |y - Q(s, a)| (before the update) and the loss's gradient.
         q, pullback = jax.vjp(lambda flat: q_taken(flat, obs, action), carry.params)
-        scheme_state = carry.scheme
+        scheme_state, actions = carry.scheme, carry.actions
         if replay_noise:
             scheme_state, r_used = sch.apply(
                 scheme, scheme_state, jnp.abs(y - q), reward, jax.random.fold_in(k_noise, u), noise
             )
             y = y + (r_used - reward)
+            actions = _nets.log_actions(actions, action, r_used - reward)
+        elif cfg.noise_timing == "replay":
+            actions = _nets.log_actions(actions, action, jnp.zeros_like(reward))
         # d/dq of mean(huber(q - y)), delta 1 (torch's smooth_l1_loss): clip(q - y, -1, 1) / batch.
         (grads,) = pullback(jnp.clip(q - y, -1.0, 1.0) / batch)
         updates, opt_state = tx.update(grads, carry.opt_state, carry.params)
         params = optax.apply_updates(carry.params, updates)
         logs = _nets.log_td(carry.logs, k_log, jnp.abs(y - q), action)
-        return carry._replace(params=params, opt_state=opt_state, scheme=scheme_state, logs=logs)
+        return carry._replace(params=params, opt_state=opt_state, scheme=scheme_state, logs=logs, actions=actions)
 
     def train_one(key: jax.Array, noise: Any) -> TrainOutput:
         k_env, k_agent, k_noise = seeding.split_streams(key)
@@ -280,6 +340,7 @@ def make_train(
             env_state=env_state,
             scheme=None if sch is None else sch.init(scheme),
             logs=_nets.init_logs(points),
+            actions=_nets.init_action_logs(n_act),
         )
 
         def block(carry: _Carry, k: jax.Array):
@@ -299,11 +360,14 @@ def make_train(
 
             def learn(carry: _Carry) -> _Carry:
                 k_log = _nets.stretch(n - 1, cfg.steps, points)
-                for g in range(cfg.gradient_steps):
-                    carry = gradient_step(
-                        carry, (k - first_update) * cfg.gradient_steps + g, n, k_sample, k_noise, noise, k_log
-                    )
-                return carry
+                first = (k - first_update) * n_grad  # the index of the block's first gradient step
+
+                def grad(c: _Carry, g: jax.Array) -> _Carry:
+                    return gradient_step(c, first + g, n, k_sample, k_noise, noise, k_log)
+
+                if n_grad == 1:
+                    return grad(carry, 0)
+                return jax.lax.scan(lambda c, g: (grad(c, g), None), carry, jnp.arange(n_grad))[0]
 
             return jax.lax.cond(n > cfg.learning_starts, learn, lambda c: c, carry), None
 
@@ -320,14 +384,16 @@ def make_train(
             td_interesting=td[1],
             td_count=logs.td_count,
             n_updates=jnp.asarray(cfg.n_updates, jnp.int32),
+            mean_episode_return=_nets.mean_return(logs),
+            noise_sq_by_action=carry.actions.noise_sq,
+            learned_by_action=carry.actions.learned,
         )
 
     batched = jax.jit(jax.vmap(train_one), compiler_options=compiler_options)
 
-    def train(keys: jax.Array, noise: Any) -> TrainOutput:
-        n = int(jnp.shape(keys)[0]) if jnp.ndim(keys) == 1 else -1
-        if n < 1:
-            raise ValueError(f"keys must be a 1-D array of keys (one per seed), got shape {jnp.shape(keys)}")
+    def train(keys: jax.Array, noise: Any = None) -> TrainOutput:
+        n = _nets.check_keys(keys)
+        noise = _nets.noise_or_none(noise, n, sch is not None)
         _nets.check_noise(noise, n)
         return batched(keys, noise)
 
@@ -335,4 +401,38 @@ def make_train(
     return train
 
 
-__all__ = ["NOISE_TIMINGS", "DQNConfig", "TrainOutput", "epsilon", "greedy_actions", "make_train", "q_network"]
+def estimate_bytes(cfg: DQNConfig, obs_shape: tuple[int, ...], n_actions: int, n_runs: int) -> int:
+    """Bytes XLA needs to train ``n_runs`` runs at once (one compiled batch), within about 2x.
+
+    The replay buffer dominates: ``buffer_size * (2 * obs + 3)`` float32 per run. Beside it each
+    run holds its parameters about six times over (online, target, Adam's two moments, the
+    gradient and the update), a batch's activations (forward passes of the online and target
+    networks and the backward pass) and the scheme's calibration buffer (two float32 of at most
+    ``K`` per run: :func:`asrn.jax.scheme.init`; this estimate assumes ``K <= 10**5``).
+    """
+    if not isinstance(cfg, DQNConfig):
+        raise ValueError(f"cfg must be a DQNConfig, got {type(cfg).__name__}")
+    shape = tuple(int(d) for d in obs_shape)
+    check_int("n_actions", n_actions, minimum=1)
+    check_int("n_runs", n_runs, minimum=1)
+    obs = math.prod(shape)
+    net = q_network(cfg, n_actions, shape)
+    n_params = ravel_pytree(net.init(jax.random.key(0), jnp.zeros((obs,), jnp.float32)))[0].size
+    widths = _nets.activation_widths(net.torso, cfg.hidden, shape, n_actions)
+    buffer = cfg.buffer_size * (2 * obs + 3)
+    activations = 4 * cfg.batch_size * (2 * obs + widths)  # the sampled rows; two forward passes, a backward
+    per_run = buffer + 6 * n_params + activations + 2 * 10**5 // 8 + cfg.train_freq * 8
+    return int(4 * per_run * n_runs)
+
+
+__all__ = [
+    "NOISE_TIMINGS",
+    "TORSOS",
+    "DQNConfig",
+    "TrainOutput",
+    "epsilon",
+    "estimate_bytes",
+    "greedy_actions",
+    "make_train",
+    "q_network",
+]
