@@ -34,6 +34,7 @@ import torch as th
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 
 from asrn._validate import check_choice
+from asrn.learners.calibration import warn_if_early_fit
 from asrn.scheme import ASRN, ASRNConfig
 
 NOISE_TIMINGS = ("replay", "store")
@@ -54,6 +55,10 @@ SB3_SOURCES: dict[str, tuple[str, str]] = {
     "stable_baselines3.td3.td3:TD3.train": (
         "4f3638f813b0efba78224a5bf37c407f045c868efa60fcbefc717c02b5ddbc78",
         "ASRNTD3.train/_smoothed_next_value/_delayed_update are a copy of it, in the same order",
+    ),
+    "sb3_contrib.qrdqn.qrdqn:QRDQN.train": (
+        "a6f745272c74831864f8eeeb5b0d5de31c97d168e04d2a29c846ca2b568cfa41",
+        "ASRNQRDQN.train/_greedy_next_quantiles are a copy of it (sb3-contrib 2.9.2), in the same order",
     ),
     "stable_baselines3.common.on_policy_algorithm:OnPolicyAlgorithm.collect_rollouts": (
         "07f9eed35d9d7392f6ce287dc9d55aede83d8b0f93d34cb5d643410cdf11e3b7",
@@ -307,6 +312,9 @@ class OffPolicyASRN(ASRNCore):
         self.noise_timing = check_choice("noise_timing", noise_timing, NOISE_TIMINGS)
         self._last_td_tensors: tuple | None = None
         super().__init__(*args, **kwargs)
+        if self.asrn_config is not None and self.noise_timing == "replay":
+            # stacklevel 3: the warning points at the line that built the model.
+            warn_if_early_fit(self.asrn_config, self.batch_size, type(self).__name__, stacklevel=3)  # type: ignore[attr-defined]
 
     def _setup_model(self) -> None:
         super()._setup_model()  # type: ignore[misc]
@@ -351,12 +359,28 @@ class OffPolicyASRN(ASRNCore):
         ``target_q`` is the algorithm's own target built from the raw rewards of ``data`` (a replay
         batch); while nothing is noised it is returned as it is, the very tensor SB3 would use.
         """
+        noise = self.asrn_replay_noise(data, current_q1, target_q)
+        if noise is None:
+            return target_q
+        if self._asrn_on_cpu:
+            from asrn.learners._kernels import add_noise
+
+            # y' = y + (r' - r) in place: the target is a fresh tensor of this step, used only by the loss.
+            add_noise(target_q.numpy(), noise)
+            return target_q
+        return target_q + th.from_numpy(noise.astype(np.float32).reshape(-1, 1)).to(target_q.device)
+
+    def asrn_replay_noise(self, data: Any, current_q1: th.Tensor, target_q: th.Tensor) -> np.ndarray | None:
+        """The noise ``r' - r`` of a replayed batch (``None`` while nothing is noised), recording it for
+        :attr:`last_td`: ``v = |y - Q_1(s,a)|`` from two ``(n, 1)`` columns, the target ``y`` built from
+        the raw rewards of ``data``. For a learner whose target is not one column (QR-DQN's quantiles),
+        pass the column of what its Q-value is (their mean) and add the noise to every entry itself."""
         noise = None
         if self.asrn_scheme is not None and self.noise_timing == "replay":
             if self._asrn_on_cpu:
                 # The hot path, at every gradient step: numpy views of the target's own memory and
                 # compiled helpers (see asrn.learners._kernels: cold caches make numpy calls dear).
-                from asrn.learners._kernels import abs_td, add_noise
+                from asrn.learners._kernels import abs_td
 
                 y = target_q.numpy()
                 noise = self.asrn_noise(abs_td(y, current_q1.detach().numpy()), lambda: data.rewards.numpy().ravel())
@@ -367,13 +391,7 @@ class OffPolicyASRN(ASRNCore):
             # Kept as tensors; turned into numpy only if someone reads ``last_td``.
             raw_target = target_q if noise is None else target_q.clone()
             self._last_td_tensors = (data, current_q1.detach(), raw_target, noise)
-        if noise is None:
-            return target_q
-        if self._asrn_on_cpu:
-            # y' = y + (r' - r) in place: the target is a fresh tensor of this step, used only by the loss.
-            add_noise(y, noise)
-            return target_q
-        return target_q + th.from_numpy(noise.astype(np.float32).reshape(-1, 1)).to(target_q.device)
+        return noise
 
     @property
     def _asrn_on_cpu(self) -> bool:

@@ -110,6 +110,12 @@ class OnPolicyASRN(ASRNCore):
     """Mixin before SB3's PPO or A2C: ASRN between the complete rollout and its returns/advantages."""
 
     def __init__(self, *args: Any, **kwargs: Any):
+        if "noise_timing" in kwargs:
+            raise ValueError(
+                f"{type(self).__name__} takes no noise_timing: an on-policy learner noises each rollout transition "
+                "once, when the rollout is complete (noise_timing applies to the off-policy learners, ASRNDQN, "
+                "ASRNQRDQN, ASRNSAC, ASRNTD3)"
+            )
         self._last_td: TDBatch | None = None
         super().__init__(*args, **kwargs)
 
