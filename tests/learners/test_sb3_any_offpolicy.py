@@ -340,3 +340,14 @@ def test_calibration_for_counts_learned_transitions():
 def test_on_policy_learners_say_noise_timing_is_not_theirs(cls):
     with pytest.raises(ValueError, match=rf"^{cls.__name__} takes no noise_timing: an on-policy learner noises"):
         cls("MlpPolicy", _env(), noise_timing="store", device="cpu")
+
+
+def test_the_experiments_rule_of_a_tenth_of_the_run_is_not_warned_of_but_a_chosen_k_is():
+    from asrn.experiments.deep import DeepConfig, make_model
+
+    kwargs = dict(batch_size=8, learning_starts=10, buffer_size=100)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", EarlyFitWarning)
+        make_model(ASRNDQN, "asrn", _env(), DeepConfig(steps=200), seed=0, **kwargs)  # K: a tenth of a tiny run
+    with pytest.warns(EarlyFitWarning, match="fits after 3 gradient"):
+        make_model(ASRNDQN, "asrn", _env(), DeepConfig(steps=200, calibration=20), seed=0, **kwargs)

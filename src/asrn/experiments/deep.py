@@ -254,7 +254,15 @@ def make_model(
         model = QRDQN("MlpPolicy", env, **common)
         model.set_logger(quiet_logger(model.verbose))  # SB3's default logger leaves a folder in $TMPDIR
         return model
-    return algo("MlpPolicy", env, asrn=asrn_config(variant, config), **common)
+    if config.calibration:  # K the user chose: warned of if it fits within the first gradient steps
+        return algo("MlpPolicy", env, asrn=asrn_config(variant, config), **common)
+    import warnings
+
+    from asrn.learners.calibration import EarlyFitWarning
+
+    with warnings.catch_warnings():  # K is a tenth of the run by rule: early only in a run too short to matter
+        warnings.simplefilter("ignore", EarlyFitWarning)
+        return algo("MlpPolicy", env, asrn=asrn_config(variant, config), **common)
 
 
 __all__ = [
