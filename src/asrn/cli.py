@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "asrn.experiments.studies.cli",
     "asrn.experiments.drive",
     "asrn.experiments.consultant",
+    "asrn.experiments.suite.cli",
     "asrn.sweep.cli",
     "asrn.sweep.report",
 ]

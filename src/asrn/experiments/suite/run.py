@@ -1,0 +1,486 @@
+"""``asrn suite``: every (task, algorithm, condition, seed) of the suite, resumable by chunk.
+
+Layout of ``--out DIR``::
+
+    DIR/random/<task>.json               R_random of a task (the uniformly random policy), with its key
+    DIR/runs/<task>/<algo>/manifest.json the settings and code digest of that task's runs
+    DIR/runs/<task>/<algo>/<variant>-<k>.json  one finished chunk: its runs' rows and curves
+    DIR/runs.csv, summary.json, summary.md, report.html, figures/
+
+A chunk is ``chunk`` consecutive seeds of one condition; it is computed by one call of the
+compiled program (:class:`asrn.experiments.suite.engine.Program`) and written atomically the
+moment it finishes, so an interrupted suite loses at most the chunks under way, and the same
+command run again computes only the missing ones. A seed's run depends on its key alone, so
+the resumed suite writes the same ``runs.csv`` as one run in one go (on the same machine and
+build; across machines float32 kernels differ and only the distributions compare).
+
+Order: for each (task, algorithm), ``none`` and ``asrn`` first; ``uniform-matched`` after them,
+with one sigma for every reward, the RMS of the noise ASRN added over every asrn run of that task
+and algorithm (recorded in the manifest of its chunks). Chunks run in process (``--workers 1``),
+or through the sweep's backends (a process pool, Ray): the workers compute, the driver writes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata as metadata
+import importlib.util
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from asrn._io import OutputDir, UsageError, read_json
+from asrn._validate import check_int
+from asrn.experiments.suite import tasks as table
+
+VARIANTS = ("none", "asrn", "uniform-matched")
+PHASES = (("none", "asrn"), ("uniform-matched",))
+SEED_LIMIT = 2**32
+MAX_RUNS = 200_000
+"""Runs a suite may name (tasks x algorithms x variants x seeds) before it is refused."""
+FORMAT = "asrn-suite-chunks"
+FORMAT_VERSION = 1
+CODE_MODULES = (
+    "asrn.jax._nets",
+    "asrn.jax.dqn",
+    "asrn.jax.ppo",
+    "asrn.jax.scheme",
+    "asrn.jax.seeding",
+    "asrn.jax.envs",
+    "asrn.jax.wrappers",
+    "asrn.experiments.suite.engine",
+)
+"""The sources that decide a run's numbers: their digest is checked when a suite resumes."""
+
+
+@dataclass(frozen=True)
+class SuiteConfig:
+    """What ``asrn suite`` runs."""
+
+    tasks: tuple[str, ...]
+    algos: tuple[str, ...] = table.ALGOS
+    variants: tuple[str, ...] = VARIANTS
+    seeds: int = 30
+    seed_start: int = 0
+    chunk: int = 10
+    smoke: bool = False
+    eval_episodes: int = table.EVAL_EPISODES
+    random_episodes: int = table.RANDOM_EPISODES
+    curve_points: int = 20
+    task_rows: tuple[table.Task, ...] = field(default=(), compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.task_rows:
+            object.__setattr__(self, "task_rows", tuple(table.select(self.tasks)))
+        object.__setattr__(self, "tasks", tuple(t.id for t in self.task_rows))
+        algos = tuple(dict.fromkeys(self.algos))
+        for a in algos:
+            if a not in table.ALGOS:
+                raise UsageError(f"--algo {a!r}: the suite runs {', '.join(table.ALGOS)}")
+        object.__setattr__(self, "algos", algos)
+        variants = tuple(v for v in VARIANTS if v in self.variants)
+        unknown = sorted(set(self.variants) - set(VARIANTS))
+        if unknown:
+            raise UsageError(f"--variant {unknown[0]!r}: the suite's conditions are {', '.join(VARIANTS)}")
+        if "uniform-matched" in variants and "asrn" not in variants:
+            raise UsageError("--variant uniform-matched needs asrn in the same suite (its sigma comes from it)")
+        if not variants:
+            raise UsageError("--variant: name at least one condition")
+        object.__setattr__(self, "variants", variants)
+        seeds = check_int("--seeds", self.seeds, minimum=1)
+        start = check_int("--seed-start", self.seed_start, minimum=0)
+        if start + seeds > SEED_LIMIT:
+            raise UsageError(
+                f"--seed-start + --seeds: the JAX engine takes seeds in [0, 2**32), got up to {start + seeds - 1}"
+            )
+        runs = len(self.task_rows) * len(algos) * len(variants) * seeds
+        if runs > MAX_RUNS:
+            raise UsageError(f"the suite names {runs} runs; at most {MAX_RUNS} (fewer --seeds or --tasks)")
+        chunk = check_int("--chunk", self.chunk, minimum=1)
+        object.__setattr__(self, "chunk", min(chunk, seeds))
+        check_int("eval_episodes", self.eval_episodes, minimum=1)
+        check_int("random_episodes", self.random_episodes, minimum=1)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out.pop("task_rows")
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# Digests and manifests
+# --------------------------------------------------------------------------------------------
+
+
+def code_digest(modules: Sequence[str] = CODE_MODULES) -> str:
+    """SHA-256 of the sources of ``modules`` (names and bytes, in order)."""
+    h = hashlib.sha256()
+    for name in modules:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.origin:  # pragma: no cover - a broken install
+            raise RuntimeError(f"cannot find the source of {name}")
+        h.update(name.encode() + b"\0" + Path(spec.origin).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _versions() -> dict[str, str | None]:
+    out = {}
+    for dist in ("jax", "jaxlib", "flax", "optax", "gymnax"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def _digest(data: Any) -> str:
+    return hashlib.sha256(json.dumps(data, sort_keys=True, allow_nan=True, default=str).encode()).hexdigest()
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, bool | int | float | str) or value is None:
+        return value
+    arr = np.asarray(value)
+    return arr.item() if arr.ndim == 0 else arr.tolist()
+
+
+def job_spec(config: SuiteConfig, task: table.Task, algo: str) -> dict[str, Any]:
+    """Every setting of one task's runs under one algorithm (what a resumed suite must match)."""
+    from asrn.experiments.suite import engine
+
+    agent = engine.agent_config(task, algo, config.smoke, config.curve_points)
+    return {
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "task": _plain(task.to_dict()),
+        "algo": algo,
+        "agent_class": type(agent).__name__,
+        "agent": _plain(asdict(agent)),
+        "scheme": {"n_bins": engine.N_BINS, "calibration": engine.calibration(agent)},
+        "smoke": config.smoke,
+        "eval_episodes": config.eval_episodes,
+        "chunk": config.chunk,
+        "versions": _versions(),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Chunks
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One unit of work: ``seeds`` of one (task, algo, variant)."""
+
+    task: str
+    algo: str
+    variant: str
+    index: int
+    seeds: tuple[int, ...]
+
+    @property
+    def name(self) -> str:
+        return f"runs/{self.task}/{self.algo}/{self.variant}-{self.index:04d}.json"
+
+
+def plan(config: SuiteConfig) -> list[tuple[table.Task, str, list[list[Chunk]]]]:
+    """Per (task, algo), the chunks of each phase, in the order they run (cheapest tasks first)."""
+    out = []
+    starts = range(config.seed_start, config.seed_start + config.seeds, config.chunk)
+    blocks = [tuple(range(s, min(s + config.chunk, config.seed_start + config.seeds))) for s in starts]
+    for task in sorted(config.task_rows, key=lambda t: sum(t.budget[a] for a in config.algos)):
+        for algo in config.algos:
+            phases = []
+            for phase in PHASES:
+                chunks = [
+                    Chunk(task.id, algo, v, k, seeds)
+                    for v in phase
+                    if v in config.variants
+                    for k, seeds in enumerate(blocks)
+                ]
+                if chunks:
+                    phases.append(chunks)
+            out.append((task, algo, phases))
+    return out
+
+
+def _read_chunk(outdir: OutputDir, chunk: Chunk, digest: str, code: str) -> dict[str, Any] | None:
+    path = outdir.path / chunk.name
+    if not path.is_file():
+        return None
+    if not outdir.owned(chunk.name):
+        raise UsageError(f"{os.fspath(path)!r} was not written by asrn (or changed since); move it away and rerun")
+    record = read_json(path, "suite chunk")
+    ok = isinstance(record, dict) and record.get("digest") == digest and record.get("seeds") == list(chunk.seeds)
+    if not ok:
+        raise UsageError(f"{os.fspath(path)!r} holds other runs than this suite's; pass --force to start over")
+    if record.get("code_sha256") != code:
+        raise UsageError(
+            f"{os.fspath(path)!r} was computed by other code (training code digest "
+            f"{str(record.get('code_sha256'))[:12]}, now {code[:12]}); "
+            "pass --force to recompute every chunk with this code"
+        )
+    return record
+
+
+def _prepare(outdir: OutputDir, folder: str, spec: dict[str, Any], digest: str, code: str, force: bool) -> None:
+    name = f"{folder}/manifest.json"
+    path = outdir.path / name
+    if path.exists():
+        if not outdir.owned(name):
+            raise UsageError(f"{os.fspath(path)!r} was not written by asrn; move it away and rerun")
+        old = read_json(path, "suite manifest")
+        same = isinstance(old, dict) and old.get("digest") == digest and old.get("code_sha256") == code
+        if same:
+            return
+        if not force:
+            what = "other training code" if isinstance(old, dict) and old.get("digest") == digest else "other settings"
+            if isinstance(old, dict) and old.get("digest") != digest and isinstance(old.get("spec"), dict):
+                keys = sorted(k for k in spec if spec[k] != old["spec"].get(k))
+                what = "other settings (" + ", ".join(keys) + ")" if keys else what
+            raise UsageError(f"{os.fspath(outdir.path / folder)!r} holds runs with {what}; pass --force to start over")
+        for stale in sorted((outdir.path / folder).glob("*.json")):
+            outdir.remove(stale.relative_to(outdir.path).as_posix())
+    outdir.write_json(name, {"digest": digest, "code_sha256": code, "spec": spec})
+
+
+def matched_sigma(rows: Sequence[dict[str, Any]]) -> float:
+    """uniform-matched's sigma: the RMS of ASRN's noise pooled over the asrn runs (float64 sums).
+
+    0 where ASRN added none (a task whose rewards never vary within a bin, such as CartPole's
+    constant 1): uniform-matched is then the plain learner, as ASRN is."""
+    if not rows:  # pragma: no cover - the plan runs asrn first
+        raise ValueError("uniform-matched needs the asrn runs of the same task and algorithm")
+    var = math.fsum(float(r["asrn_noise_var_sum"]) for r in rows)
+    n = sum(int(r["asrn_noised"]) for r in rows)
+    return math.sqrt(var / n) if n > 0 and var > 0 else 0.0
+
+
+def chunk_noise(variant: str, sigma: float | None) -> tuple[float, float, float]:
+    if variant == "none":
+        return (0.0, 0.0, 0.0)
+    if variant == "asrn":
+        return (1.0, 0.0, 0.0)
+    if sigma is None:  # pragma: no cover - the plan runs asrn first
+        raise ValueError("uniform-matched before its sigma")
+    return (0.0, float(sigma), 0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Computing a chunk (in process, or in a sweep worker)
+# --------------------------------------------------------------------------------------------
+
+_PROGRAMS: dict[tuple[Any, ...], Any] = {}
+
+
+def compute_chunk(config: SuiteConfig, chunk: Chunk, sigma: float | None, r_random: float) -> dict[str, Any]:
+    """Train and score one chunk; the record its file holds (without digests)."""
+    from asrn.experiments.suite import engine
+
+    task = table.TASKS[chunk.task]
+    key = (chunk.task, chunk.algo, config.chunk, config.smoke, config.eval_episodes, config.curve_points)
+    if key not in _PROGRAMS:
+        if len(_PROGRAMS) >= 4:
+            _PROGRAMS.pop(next(iter(_PROGRAMS)))
+        _PROGRAMS[key] = engine.Program(
+            task, chunk.algo, config.chunk, config.smoke, config.eval_episodes, config.curve_points
+        )
+    program = _PROGRAMS[key]
+    noise = chunk_noise(chunk.variant, sigma)
+    t0 = time.perf_counter()
+    out = program.run(np.asarray(chunk.seeds), noise)
+    seconds = time.perf_counter() - t0
+    ref = task.r_ref
+    rows = []
+    for i, seed in enumerate(chunk.seeds):
+        final, train = float(out["final_return"][i]), float(out["train_return"][i])
+        rows.append(
+            {
+                "task": task.id,
+                "group": task.group,
+                "algo": chunk.algo,
+                "variant": chunk.variant,
+                "seed": int(seed),
+                "final_return": final,
+                "train_return": train,
+                "normalized": normalise(final, r_random, ref),
+                "train_normalized": normalise(train, r_random, ref),
+                "r_random": r_random,
+                "r_ref": math.nan if ref is None else float(ref),
+                "sigma": float(noise[1]),
+                "asrn_calibrated": bool(out["asrn_calibrated"][i]),
+                "asrn_noised": int(out["asrn_noised"][i]),
+                "asrn_noise_var_sum": float(out["asrn_noise_var_sum"][i]),
+                "asrn_noise_rms": float(out["asrn_noise_rms"][i]),
+            }
+        )
+    return {
+        "seeds": list(chunk.seeds),
+        "rows": rows,
+        "curves": np.asarray(out["curve"], dtype=np.float64).tolist(),
+        "seconds": seconds,
+    }
+
+
+def normalise(value: float, r_random: float, r_ref: float | None) -> float:
+    if r_ref is None or not math.isfinite(value) or r_ref == r_random:
+        return math.nan
+    return (value - r_random) / (r_ref - r_random)
+
+
+# --------------------------------------------------------------------------------------------
+# The driver
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class SuiteResult:
+    rows: list[dict[str, Any]]
+    curves: dict[tuple[str, str, str], np.ndarray]
+    r_random: dict[str, float]
+    sigmas: dict[tuple[str, str], float]
+    seconds: float
+    computed: int
+
+
+def _notice(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def _random_value(outdir: OutputDir, config: SuiteConfig, task: table.Task) -> float:
+    from asrn.experiments.suite import engine
+
+    name = f"random/{task.base}.json"
+    spec = {
+        "task": task.base,
+        "episodes": config.random_episodes,
+        "stream": engine.RANDOM_STREAM,
+        "code": code_digest(),
+    }
+    path = outdir.path / name
+    if path.is_file() and outdir.owned(name):
+        old = read_json(path, "R_random record")
+        if isinstance(old, dict) and old.get("spec") == spec:
+            return float(old["r_random"])
+    value = engine.random_return(task, config.random_episodes)
+    outdir.write_json(name, {"spec": spec, "r_random": value, "definition": "mean return of a uniformly random policy"})
+    return value
+
+
+def run_suite(
+    outdir: OutputDir,
+    config: SuiteConfig,
+    force: bool = False,
+    progress: bool = True,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+) -> SuiteResult:
+    """Run (or resume) the suite into ``outdir``; returns every row in the plan's order."""
+    import os as _os
+
+    _os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+    code = code_digest()
+    jobs = plan(config)
+    specs = {}
+    for task, algo, _ in jobs:
+        spec = job_spec(config, task, algo)
+        specs[(task.id, algo)] = (spec, _digest(spec))
+    for task, algo, _ in jobs:  # every refusal before anything is computed
+        spec, digest = specs[(task.id, algo)]
+        _prepare(outdir, f"runs/{task.id}/{algo}", spec, digest, code, force)
+    total = sum(len(p) for _, _, phases in jobs for p in phases)
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, desc="asrn suite", unit="chunk", disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    rows: list[dict[str, Any]] = []
+    curves: dict[tuple[str, str, str], list[np.ndarray]] = {}
+    r_random: dict[str, float] = {}
+    sigmas: dict[tuple[str, str], float] = {}
+    seconds, computed, compiled = 0.0, 0, False
+    try:
+        for task, algo, phases in jobs:
+            _, digest = specs[(task.id, algo)]
+            if task.base not in r_random:
+                r_random[task.base] = _random_value(outdir, config, table.TASKS[task.base])
+            done_rows: list[dict[str, Any]] = []
+            for phase in phases:
+                sigma = None
+                if phase[0].variant == "uniform-matched":
+                    sigma = matched_sigma([r for r in done_rows if r["variant"] == "asrn"])
+                    sigmas[(task.id, algo)] = sigma
+                todo = []
+                for chunk in phase:
+                    record = _read_chunk(outdir, chunk, digest, code)
+                    if record is None:
+                        todo.append(chunk)
+                        continue
+                    done_rows.extend(record["rows"])
+                    curves.setdefault((task.id, algo, chunk.variant), []).append(np.asarray(record["curves"]))
+                    seconds += float(record.get("seconds", 0.0))
+                    bar.update(1)
+                if todo and not compiled:
+                    _notice(
+                        "compiling a JAX program per task and algorithm (about 20-90 s each; reused for every chunk)"
+                    )
+                    compiled = True
+                for chunk, record in _compute(config, todo, sigma, r_random[task.base], workers, backend, address):
+                    record.update(
+                        digest=digest, code_sha256=code, task=chunk.task, algo=chunk.algo, variant=chunk.variant
+                    )
+                    outdir.write_json(chunk.name, record, allow_nan=True)
+                    done_rows.extend(record["rows"])
+                    curves.setdefault((task.id, algo, chunk.variant), []).append(np.asarray(record["curves"]))
+                    seconds += float(record["seconds"])
+                    computed += 1
+                    bar.update(1)
+            order = {v: i for i, v in enumerate(VARIANTS)}
+            rows.extend(sorted(done_rows, key=lambda r: (order[r["variant"]], r["seed"])))
+    finally:
+        bar.close()
+    stacked = {k: np.concatenate(v, axis=0) for k, v in curves.items()}
+    return SuiteResult(rows, stacked, r_random, sigmas, seconds, computed)
+
+
+def _compute(
+    config: SuiteConfig, chunks: list[Chunk], sigma: float | None, r_random: float, workers: int, backend: str, address
+) -> Iterator[tuple[Chunk, dict[str, Any]]]:
+    if not chunks:
+        return
+    if workers == 1 and backend == "local":
+        for chunk in chunks:
+            yield chunk, compute_chunk(config, chunk, sigma, r_random)
+        return
+    from asrn.experiments.suite import sweep as suite_sweep
+
+    yield from suite_sweep.compute_many(config, chunks, sigma, r_random, workers, backend, address)
+
+
+__all__ = [
+    "PHASES",
+    "VARIANTS",
+    "Chunk",
+    "SuiteConfig",
+    "SuiteResult",
+    "chunk_noise",
+    "code_digest",
+    "compute_chunk",
+    "job_spec",
+    "matched_sigma",
+    "normalise",
+    "plan",
+    "run_suite",
+]
