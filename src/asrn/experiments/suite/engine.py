@@ -99,16 +99,6 @@ def calibration(agent: Any) -> int:
     return max(int(agent.learned_transitions()) // 10, N_BINS)
 
 
-def max_episode_steps(env: Any, params: Any) -> int:
-    for name in ("max_steps_in_episode", "episode_length"):
-        value = getattr(params, name, None)
-        if value is None:
-            value = getattr(env, name, None)
-        if value is not None:
-            return int(value)
-    return 1000
-
-
 class Program:
     """A compiled batch of ``batch`` runs of one task and algorithm (any condition)."""
 
@@ -129,17 +119,10 @@ class Program:
         options = {"xla_backend_optimization_level": 0} if smoke else None
         self._train = module.make_train(self.agent, env, params, self.scheme, compiler_options=options)
         self.reward_scale = task.wrapper[1] if task.wrapper and task.wrapper[0] == "scale" else 1.0
-        agent, horizon = self.agent, max_episode_steps(eval_env, eval_params)
+        from asrn.jax.evaluate import make_evaluate
 
-        def policy(p: Any, obs: Any) -> Any:
-            return module.greedy_actions(agent, p, jnp.ravel(obs)[None])[0]
-
-        evaluate = episode_returns(eval_env, eval_params, horizon, eval_episodes)
-
-        def score(p: Any, key: Any) -> Any:
-            return evaluate(lambda obs, k: policy(p, obs), jax.random.fold_in(key, EVAL_STREAM)).mean()
-
-        self._score = jax.jit(jax.vmap(score))
+        self._evaluate = make_evaluate(self.agent, eval_env, eval_params, episodes=eval_episodes)
+        self._eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, EVAL_STREAM))
         self._jnp = jnp
 
     def run(self, seeds: np.ndarray, noise: tuple[float, float, float]) -> dict[str, np.ndarray]:
@@ -153,14 +136,14 @@ class Program:
         keys = self._seed_keys(padded)
         leaves = [self._jnp.full((self.batch,), float(x), self._jnp.float32) for x in noise]
         out = self._train(keys, self._sch.NoiseParams(*leaves))
-        final = np.asarray(self._score(out.params, keys), dtype=np.float64)
+        final = np.asarray(self._evaluate(out, self._eval_keys(keys)), dtype=np.float64)
         curve = np.asarray(out.episode_returns, dtype=np.float64) / self.reward_scale
+        train = np.asarray(out.mean_episode_return, dtype=np.float64) / self.reward_scale
         state = out.scheme
         var_sum = np.asarray(state.noise_sq_sum, dtype=np.float64)
         noised = np.asarray(state.n_noised, dtype=np.int64)
         active = any(float(x) != 0.0 for x in noise)
         with np.errstate(invalid="ignore", divide="ignore"):
-            train = np.nanmean(np.where(np.isfinite(curve), curve, np.nan), axis=1)
             rms = np.where(noised > 0, np.sqrt(var_sum / np.maximum(noised, 1)), np.nan)
         result = {
             "final_return": final,
@@ -174,49 +157,17 @@ class Program:
         return {k: v[:n] for k, v in result.items()}
 
 
-def episode_returns(env: Any, params: Any, horizon: int, episodes: int):
-    """``f(policy, key) -> f32[episodes]``: the undiscounted return of each of ``episodes`` episodes
-    of ``policy(obs, key) -> action`` from their own reset, cut at ``horizon`` steps (pure, jittable)."""
-    import jax
-    import jax.numpy as jnp
-
-    from asrn.jax import _nets
-
-    def one(policy: Any, key: Any) -> Any:
-        k_reset, k_run = jax.random.split(key)
-        obs, state = env.reset(k_reset, params)
-
-        def step(carry: Any, t: Any) -> Any:
-            obs, state, ret, over = carry
-            k_act, k_step = jax.random.split(jax.random.fold_in(k_run, t))
-            st = _nets.env_step(env, k_step, state, policy(obs, k_act), params)
-            ret = ret + jnp.where(over, 0.0, st.reward)
-            over = over | st.terminated | st.truncated
-            return (st.obs.reshape(jnp.shape(obs)), st.state, ret, over), None
-
-        init = (obs, state, jnp.zeros((), jnp.float32), jnp.zeros((), bool))
-        (_, _, ret, _), _ = jax.lax.scan(step, init, jnp.arange(horizon))
-        return ret
-
-    def run(policy: Any, key: Any) -> Any:
-        return jax.vmap(lambda k: one(policy, k))(jax.random.split(key, episodes))
-
-    return run
-
-
 def random_return(task: Task, episodes: int, seed: int = 0) -> float:
     """``R_random``: the mean return of a uniformly random policy on the task without its wrapper."""
     import jax
 
+    from asrn.jax import evaluate
+
     env, params = build_env(task, wrapped=False)
-    n = int(env.action_space(params).n)
-    evaluate = episode_returns(env, params, max_episode_steps(env, params), episodes)
-    key = jax.random.fold_in(jax.random.key(seed), RANDOM_STREAM)
-    out = jax.jit(lambda k: evaluate(lambda obs, kk: jax.random.randint(kk, (), 0, n), k))(key)
-    value = float(np.asarray(out, dtype=np.float64).mean())
+    value = evaluate.random_return(env, params, jax.random.fold_in(jax.random.key(seed), RANDOM_STREAM), episodes)
     if not math.isfinite(value):  # pragma: no cover - an environment bug
         raise ValueError(f"task {task.id}: the random policy's return is not finite")
     return value
 
 
-__all__ = ["N_BINS", "Program", "agent_config", "build_env", "calibration", "episode_returns", "random_return"]
+__all__ = ["N_BINS", "Program", "agent_config", "build_env", "calibration", "random_return"]
