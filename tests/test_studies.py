@@ -126,8 +126,10 @@ def test_the_default_conditions_of_the_other_studies_are_unchanged(smoke, study)
 
 
 def test_rebooted_writes_agents_summary_curves_and_figure(smoke):
-    from asrn.experiments.studies.rebooted import AGENT_FIELDS, CONDITIONS
+    from asrn.experiments.studies.rebooted import AGENT_FIELDS, COMPARISONS, condition_names
 
+    names = condition_names(10**4)
+    assert names[-2:] == ["asrn-k100", "asrn-k300"]  # the scan's points that no named condition holds
     folder = smoke / "rebooted"
     for name in ("agents.csv", "curves.csv", "summary.json", "rebooted.png", "rebooted.pdf"):
         assert (folder / name).is_file() and (folder / name).stat().st_size > 0
@@ -135,14 +137,14 @@ def test_rebooted_writes_agents_summary_curves_and_figure(smoke):
         reader = csv.DictReader(fh)
         assert reader.fieldnames == AGENT_FIELDS == ["condition", "pulls", "agent", "good_share", "gain"]
         rows = list(reader)
-    assert len(rows) == 40 * len(CONDITIONS)
-    assert [r["condition"] for r in rows[::40]] == list(CONDITIONS)
+    assert len(rows) == 40 * len(names)
+    assert [r["condition"] for r in rows[::40]] == names
     assert all(0.0 <= float(r["good_share"]) <= 1.0 and int(r["pulls"]) == 10**4 for r in rows)
     # Each good share is a count of pulls out of T.
     assert all(float(r["good_share"]) * 10**4 == pytest.approx(round(float(r["good_share"]) * 10**4)) for r in rows)
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["pulls"] == 10**4 and summary["agents"] == 40 and summary["seed"] == 3
-    assert [r["condition"] for r in summary["rows"]] == list(CONDITIONS)
+    assert [r["condition"] for r in summary["rows"]] == names
     for row in summary["rows"]:
         mine = [r for r in rows if r["condition"] == row["condition"]]
         for key in ("good_share", "gain"):
@@ -153,11 +155,24 @@ def test_rebooted_writes_agents_summary_curves_and_figure(smoke):
             groups = est["groups_of_10"]
             assert groups["groups"] == 4 and groups["low"] <= groups["high"]
         assert 0.0 <= row["good_share"]["low"] and row["good_share"]["high"] <= 1.0
-        assert row["reboots"] == ([2000, 4000, 6000, 8000] if row["condition"].startswith("rasrn") else [])
+        periodic = row["condition"].startswith(("rasrn", "reboot-"))
+        assert row["reboots"] == ([2000, 4000, 6000, 8000] if periodic else [])
+        assert row["noise"] == ("none" if row["condition"].endswith("nonoise") or not row["asrn"] else "asrn")
     pure = next(r for r in summary["rows"] if r["condition"] == "pure")
     assert pure["epsilon"] == 0.0 and not pure["asrn"]
+    # The paired family, Holm-adjusted, read off the agents' rows.
+    comps = summary["comparisons"]
+    assert [(c["x"], c["y"]) for c in comps] == [(x, y) for x, y, _ in COMPARISONS]
+    good = {n: [float(r["good_share"]) for r in rows if r["condition"] == n] for n in names}
+    for c in comps:
+        diffs = [a - b for a, b in zip(good[c["x"]], good[c["y"]], strict=True)]
+        assert c["mean_difference"]["value"] == pytest.approx(sum(diffs) / 40)
+        assert (c["better"], c["worse"]) == (sum(d > 0 for d in diffs), sum(d < 0 for d in diffs))
+        assert c["p_value"] <= c["p_holm"] <= 1.0
+    assert [p["calibration"] for p in summary["calibration_scan"]] == [100, 300, 1000]
     text = (smoke / "report.md").read_text()
     assert "## rebooted" in text and "rebooted/rebooted.png" in text
+    assert "## rebooted: paired comparisons" in text and "Holm" in text and "## rebooted: calibration scan" in text
 
 
 def test_rebooted_options_and_bad_pulls(tmp_path, capsys):

@@ -17,7 +17,22 @@ import numpy as np
 import pytest
 
 from asrn.envs.karmed import KArms
-from asrn.experiments.studies.rebooted import ARMS, CONDITIONS, FLOOR, LEARNER, condition, conditions, group_means
+from asrn.experiments.studies.rebooted import (
+    ARMS,
+    COMPARISONS,
+    CONDITIONS,
+    FLOOR,
+    LEARNER,
+    compare,
+    condition,
+    condition_names,
+    conditions,
+    early_calibration,
+    group_means,
+    scan_calibrations,
+    scan_name,
+    simulate_condition,
+)
 from asrn.learners.fast import simulate
 from asrn.learners.reboot import reboot_count, reboot_due, reboot_pulls
 from asrn.learners.tabular import TabularConfig, TabularQAgent, run_tabular
@@ -41,16 +56,24 @@ EPSILON = {
     "rasrn": FLOORED,
     "rasrn-eps": RESET,
     "rasrn-eps-alpha": RESET,
+    "asrn-early": HALVES,
+    "asrn-floor": FLOORED,
+    "reboot-eps-nonoise": RESET,
+    "reboot-eps-alpha-nonoise": RESET,
 }
-ALPHA = {name: [0.1] * 12 for name in CONDITIONS} | {"rasrn-eps-alpha": [0.1] * 6 + [0.05] * 6}
+HALVED = [0.1] * 6 + [0.05] * 6
+ALPHA = {name: [0.1] * 12 for name in CONDITIONS} | {"rasrn-eps-alpha": HALVED, "reboot-eps-alpha-nonoise": HALVED}
+PERIODIC = ("rasrn", "rasrn-eps", "rasrn-eps-alpha", "reboot-eps-nonoise", "reboot-eps-alpha-nonoise")
 REBOOTS = {name: [False] * 12 for name in CONDITIONS}
-for _name in ("rasrn", "rasrn-eps", "rasrn-eps-alpha"):
+for _name in PERIODIC:
     REBOOTS[_name] = [False] * 6 + [True] + [False] * 5
 # Rewards that reach the learner unchanged: "c" recorded for a calibration, "f" the fit's reward,
-# "n" noised (changed unless its bin's noise is 0). Periodic: 0-3 c, 4 f, 5 n; reboot: 6-9 c, 10 f, 11 n.
+# "n" noised (changed unless its bin's noise is 0; the *-nonoise schemes' bins all have 0).
+# Periodic: 0-3 c, 4 f, 5 n; reboot: 6-9 c, 10 f, 11 n.
 PHASES = {name: "cccccccccccc" for name in ("pure", "exploration", "exploration-floor")}
-PHASES["asrn"] = "ccccfnnnnnnn"
-for _name in ("rasrn", "rasrn-eps", "rasrn-eps-alpha"):
+for _name in ("asrn", "asrn-early", "asrn-floor"):
+    PHASES[_name] = "ccccfnnnnnnn"
+for _name in PERIODIC:
     PHASES[_name] = "ccccfnccccfn"
 
 
@@ -87,6 +110,8 @@ def test_a_12_pull_trace_of_each_condition_by_hand(name):
             # Noised by the fit in force: changed exactly when the bin of v (raw reward) has noise.
             noise = fits[i].N[fits[i].bin_index(r["v"])]
             assert (r["learned"] != r["reward"]) == (noise > 0), f"pull {i}"
+            if name.endswith("-nonoise"):
+                assert noise == 0.0 and r["learned"] == r["reward"]
     if name == "pure":
         assert all(r["arm"] == 1 for r in records)  # greedy on the right arm, never exploring
 
@@ -149,7 +174,10 @@ def test_the_vectorised_learner_equals_the_per_step_agent(name):
     np.testing.assert_array_equal(run.reward[:, 0], [r["reward"] for r in recs])
 
 
-@pytest.mark.parametrize("name", ["rasrn", "rasrn-eps", "rasrn-eps-alpha", "asrn", "exploration-floor"])
+@pytest.mark.parametrize(
+    "name",
+    ["rasrn", "rasrn-eps", "rasrn-eps-alpha", "asrn", "exploration-floor", "asrn-floor", "reboot-eps-alpha-nonoise"],
+)
 def test_compiled_equals_the_python_learner_exactly_without_randomness(name):
     # Noiseless arms and no exploration: no draw at all, so both give the same numbers bit for bit,
     # through the calibrations, the reboots and the halved alphas. Zeros start, left pays more.
@@ -160,7 +188,7 @@ def test_compiled_equals_the_python_learner_exactly_without_randomness(name):
     q = np.array([agent.pull()["q"] for _ in range(40)])
     for a in range(3):
         np.testing.assert_array_equal(fast.q[:, a], q)
-    if name == "rasrn-eps-alpha":
+    if name in ("rasrn-eps-alpha", "reboot-eps-alpha-nonoise"):
         assert agent.alpha == 0.1 * 0.5**3  # reboots at 10, 20, 30
     assert fast.good_share.tolist() == [0.0] * 3  # the left arm is the better one here: never right
     np.testing.assert_array_equal(fast.agent_gain, np.full(3, 40.0))
@@ -185,18 +213,95 @@ def test_compiled_matches_the_python_learner_in_distribution(name):
 
 def test_conditions_are_spec_9s_settings():
     by_name = {c.name: c for c in conditions(10**6)}
-    assert list(by_name) == list(CONDITIONS)
+    assert (
+        list(by_name)
+        == condition_names(10**6)
+        == [*CONDITIONS, "asrn-k100", "asrn-k300"]
+        + [
+            "asrn-k3000",
+            "asrn-k10000",
+            "asrn-k30000",
+        ]
+    )
     assert ARMS.mu == (0.0, 1.0) and ARMS.sigma == (0.5, 7.0)
     assert by_name["pure"].learner.epsilon == 0.0 and by_name["pure"].asrn is None
     assert by_name["asrn"].asrn == ASRNConfig(calibration=10**5, n_bins=5)
     periodic = ASRNConfig(calibration=20000, n_bins=5, refit="periodic", period=200000)
     for name in ("rasrn", "rasrn-eps", "rasrn-eps-alpha"):
         assert by_name[name].asrn == periodic
-    assert [by_name[n].learner.epsilon_min for n in CONDITIONS] == [0.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.0]
-    assert [by_name[n].learner.reboot_epsilon for n in CONDITIONS] == [False] * 5 + [True, True]
-    assert [by_name[n].learner.reboot_alpha for n in CONDITIONS] == [1.0] * 6 + [0.5]
+    # The controls: one change each from a follow-up condition.
+    assert by_name["asrn-early"].asrn == ASRNConfig(calibration=1000, n_bins=5)
+    assert by_name["asrn-early"].learner == by_name["asrn"].learner == LEARNER
+    assert by_name["asrn-floor"].asrn == by_name["asrn"].asrn
+    assert by_name["asrn-floor"].learner == by_name["rasrn"].learner == replace(LEARNER, epsilon_min=FLOOR)
+    silent = replace(periodic, uniform_sigma=0.0)
+    assert by_name["reboot-eps-nonoise"].asrn == by_name["reboot-eps-alpha-nonoise"].asrn == silent
+    assert by_name["reboot-eps-nonoise"].learner == by_name["rasrn-eps"].learner
+    assert by_name["reboot-eps-alpha-nonoise"].learner == by_name["rasrn-eps-alpha"].learner
+    for k in (100, 300, 3000, 10000, 30000):
+        assert by_name[f"asrn-k{k}"].asrn == ASRNConfig(calibration=k, n_bins=5)
+        assert by_name[f"asrn-k{k}"].learner == LEARNER
+    floors = [0.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0]
+    assert [by_name[n].learner.epsilon_min for n in CONDITIONS] == floors
+    assert [by_name[n].learner.reboot_epsilon for n in CONDITIONS] == [False] * 5 + [True] * 2 + [False] * 2 + [
+        True
+    ] * 2
+    assert [by_name[n].learner.reboot_alpha for n in CONDITIONS] == [1.0] * 6 + [0.5] + [1.0] * 3 + [0.5]
     assert list(reboot_pulls(periodic, 10**6)) == [200000, 400000, 600000, 800000]
     np.testing.assert_array_equal(group_means(np.arange(25.0)), [4.5, 14.5])
+
+
+def test_the_calibration_scan_and_the_early_k():
+    assert scan_calibrations(10**6) == [100, 300, 1000, 3000, 10000, 30000, 100000]
+    assert scan_calibrations(10**5) == [100, 300, 1000, 3000, 10000]
+    assert scan_calibrations(5000) == [100, 300, 500] and scan_calibrations(500) == [50]
+    assert [scan_name(k, 10**5) for k in scan_calibrations(10**5)] == [
+        "asrn-k100",
+        "asrn-k300",
+        "asrn-early",
+        "asrn-k3000",
+        "asrn",
+    ]
+    assert early_calibration(10**6) == early_calibration(10**4) == 1000 and early_calibration(500) == 50
+    assert condition_names(500) == list(CONDITIONS)  # the scan's only point is asrn itself
+    assert condition("asrn-k250", 10**4).asrn.calibration == 250
+
+
+def test_the_reboots_without_noise_change_no_reward():
+    # The learner's reboot actions off, a scheme with sigma 0 is no scheme: the same agents, pull for
+    # pull (the noise draws come from streams of their own).
+    pulls = 5000
+    quiet = condition("reboot-eps-nonoise", pulls)
+    quiet = replace(quiet, learner=replace(quiet.learner, reboot_epsilon=False))
+    a = simulate_condition(quiet, 200, pulls, seed=4)
+    b = simulate_condition(condition("exploration", pulls), 200, pulls, seed=4)
+    np.testing.assert_array_equal(a.good_share, b.good_share)
+    np.testing.assert_array_equal(a.agent_gain, b.agent_gain)
+    # ...and the reboots act: epsilon back to 1 at pulls 1000, 2000, ... changes the agents.
+    c = simulate_condition(condition("reboot-eps-nonoise", pulls), 200, pulls, seed=4)
+    assert c.good_share.mean() > b.good_share.mean() + 0.05
+
+
+def test_the_paired_family_is_holm_adjusted_and_reads_its_direction():
+    rng = np.random.default_rng(0)
+    base = rng.uniform(size=300)
+    goods = {name: base.copy() for name in CONDITIONS}
+    goods["rasrn"] = base + 0.01  # every agent better
+    goods["asrn-early"] = base - rng.uniform(0, 0.02, 300)  # every agent worse than asrn
+    out = compare(goods, seed=1)
+    assert [(c["x"], c["y"]) for c in out] == [(x, y) for x, y, _ in COMPARISONS]
+    by_pair = {(c["x"], c["y"]): c for c in out}
+    assert by_pair[("rasrn", "asrn")]["verdict"] == "higher" and by_pair[("rasrn", "asrn")]["better"] == 300
+    assert by_pair[("asrn-early", "asrn")]["verdict"] == "lower"
+    assert by_pair[("rasrn", "asrn")]["mean_difference"]["value"] == pytest.approx(0.01)
+    same = by_pair[("rasrn-eps", "asrn")]
+    assert same["p_value"] == same["p_holm"] == 1.0 and same["verdict"] == "no difference resolved"
+    assert same["p_x_beats_y"]["value"] == 0.5 and same["ties"] == 300
+    for c in out:
+        assert c["p_value"] <= c["p_holm"] <= 1.0
+    # Holm over the family: the smallest p-value times the family's size.
+    smallest = min(out, key=lambda c: c["p_value"])
+    assert smallest["p_holm"] == pytest.approx(min(1.0, len(out) * smallest["p_value"]))
 
 
 def test_bad_reboot_settings_are_refused():

@@ -73,9 +73,9 @@ def write_studies_report(owner: OutputDir, studies: list[str], figures: dict[str
     smoke = False
     for study in studies:
         if study == "rebooted":
-            from asrn.experiments.studies.rebooted import report_section
+            from asrn.experiments.studies.rebooted import report_sections
 
-            sections.append(report_section(owner, figures.get(study, [])))
+            sections.extend(report_sections(owner, figures.get(study, [])))
             continue
         summary = read_json(owner.path / study / "summary.json", what=f"{study} summary")
         text = QUESTIONS[study] + "\n\n" + "\n\n".join(verdicts(summary, study))
