@@ -162,7 +162,11 @@ def _main(args: argparse.Namespace) -> int:
     output = OutputDir(args.out or ("results-smoke" if args.smoke else "results"), force=args.force)
     with locked_dir(output.path, command=_command(args)):  # one command at a time writes into DIR
         timings, md, html = _run(args, output, figures, preset, seed, published)
-    done = f"asrn reproduce: {', '.join(figures)} in {timings['total']:.1f} s -> {os.fspath(md)}, {os.fspath(html)}"
+    total, compiling = timings["total"], timings["compile"]
+    done = (
+        f"asrn reproduce: {', '.join(figures)} in {total:.1f} s ({compiling:.1f} s compile, {total - compiling:.1f} s "
+        f"running) -> {os.fspath(md)}, {os.fspath(html)}"
+    )
     print(clean_terminal(done))
     return 0
 

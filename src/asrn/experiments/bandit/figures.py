@@ -135,7 +135,8 @@ FIGURES: dict[str, Figure] = {
             RUNS["fig2+fig3"],
             plot.plot_fig2,
             FigureReport(
-                "Fraction of agents whose greedy choice is right, per pull (smoothed). Wilson 95% intervals.",
+                "Fraction of agents whose greedy choice is the interesting (right) arm, per pull (smoothed); "
+                "the bands and the table's intervals are Wilson 95% intervals of a fraction of the run's agents.",
                 outcome_rows,
             ),
         ),
@@ -228,12 +229,14 @@ def _compile_kernels(names: list[str]) -> None:
 def run_figures(
     preset: BanditPreset, names: list[str], out: Path, seed: int, progress: bool = True
 ) -> dict[str, float]:
-    """Run and plot the figures ``names`` into ``out/<fig>/``; return each run's wall time and the total."""
+    """Run and plot the figures ``names`` into ``out/<fig>/``; return the wall times: ``compile`` (the
+    simulator's kernels compiled, or loaded from numba's cache, before the runs), each run's, and
+    ``total`` (the compile included)."""
     from tqdm import tqdm
 
-    timings: dict[str, float] = {}
     start = time.perf_counter()
     _compile_kernels(names)  # before the bar: numba's first compile would show as 0% and an ETA of hours
+    timings: dict[str, float] = {"compile": time.perf_counter() - start}
     bar_args = dict(unit="step", unit_scale=True, disable=not progress, desc="reproduce", file=sys.stderr)
     with tqdm(total=total_steps(preset, names), **bar_args) as bar:
         for r in _runs(names):

@@ -56,18 +56,39 @@ def plot_fig1(fig_dir: Path, max_agents: int = 10) -> list[Path]:
     return _save(fig, fig_dir, "fig1")
 
 
+WILSON_Z = 1.959963984540054
+"""The standard normal's 97.5% quantile: Wilson 95% intervals."""
+
+
+def wilson_band(p: np.ndarray, n: int, z: float = WILSON_Z) -> tuple[np.ndarray, np.ndarray]:
+    """The Wilson score interval of each fraction ``p`` of ``n`` (vectorised; NaN stays NaN)."""
+    p = np.asarray(p, dtype=np.float64)
+    centre = (p + z**2 / (2 * n)) / (1 + z**2 / n)
+    half = z / (1 + z**2 / n) * np.sqrt(np.maximum(p * (1 - p) / n + z**2 / (4 * n**2), 0.0))
+    with np.errstate(invalid="ignore"):  # NaN in, NaN out
+        return np.minimum(p, np.clip(centre - half, 0.0, 1.0)), np.maximum(p, np.clip(centre + half, 0.0, 1.0))
+
+
 def plot_fig2(fig_dir: Path) -> list[Path]:
-    """The fraction of agents preferring right, without and with ASRN."""
+    """The fraction of agents whose greedy choice is the interesting (right) arm, per pull, without
+    and with ASRN, smoothed, each with the Wilson 95% band of a fraction of the run's agents."""
     plt = _pyplot()
     data = read_csv(fig_dir / "fig2.csv")
-    k = read_summary(fig_dir)["box"]
+    summary = read_summary(fig_dir)
+    k, agents = summary["box"], summary["agents"]
     fig, ax = plt.subplots()
-    ax.plot(box_filter(data["fraction_right_without"], k), color="red", label="without ASRN")
-    ax.plot(box_filter(data["fraction_right_with"], k), color="green", label="with ASRN")
-    ax.set_xlabel("Episode", fontsize=18)
-    ax.set_ylabel("%Chose right", fontsize=18)
-    ax.set_ylim(-0.04, 1.0)
-    ax.legend(fontsize=15, loc="center right")
+    for which, color, label in (("without", "red", "without ASRN"), ("with", "green", "with ASRN")):
+        curve = box_filter(data[f"fraction_right_{which}"], k)
+        pulls = np.arange(len(curve)) + (k - 1)  # a smoothed point is the mean of the k pulls up to it
+        low, high = wilson_band(curve, agents)
+        ax.fill_between(pulls, low, high, color=color, alpha=0.2, lw=0)
+        ax.plot(pulls, curve, color=color, label=label)
+    ax.fill_between([], [], [], color="grey", alpha=0.2, lw=0, label=f"Wilson 95% interval, {agents} agents")
+    ax.set_xlabel("pull", fontsize=14)
+    ax.set_ylabel("fraction choosing the interesting arm", fontsize=12)
+    ax.set_ylim(-0.04, 1.04)
+    ax.legend(fontsize=11, loc="center right")
+    fig.tight_layout()
     return _save(fig, fig_dir, "fig2")
 
 

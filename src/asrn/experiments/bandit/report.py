@@ -260,8 +260,22 @@ SMOKE_NOTE = (
 """The first section of a report of ``asrn reproduce --smoke``."""
 
 
+def wall_time_lines(wall: dict[str, float]) -> list[str]:
+    """The report's lines of wall times: the compile apart from the runs, and the total split in two."""
+    compile_s = wall.get("compile")
+    lines = []
+    for key, value in wall.items():
+        if key == "compile":
+            lines.append(f"- compile: {value:.1f} s (the simulator's kernels: compiled, or loaded from numba's cache)")
+        elif key == "total" and compile_s is not None:
+            lines.append(f"- total: {value:.1f} s ({compile_s:.1f} s compile, {value - compile_s:.1f} s running)")
+        else:
+            lines.append(f"- {key}: {value:.1f} s")
+    return lines
+
+
 def _run_section(meta: dict[str, Any]) -> Section:
-    lines = [f"- {k}: {v:.1f} s" for k, v in meta.get("wall_time_s", {}).items()]
+    lines = wall_time_lines(meta.get("wall_time_s", {}))
     text = (
         f"Command: `{meta.get('command') or 'asrn reproduce'}` (seed {meta.get('seed')}, "
         f"{meta.get('threads')} thread(s)).\n\n" + "\n".join(lines)
