@@ -69,3 +69,22 @@ def test_wrappers_refuse_bad_input():
     with pytest.raises(TypeError, match="gymnax-interface"):
         RewardNoise(object(), 1.0)
     assert RewardScale(RewardNoise(env, 1.0), 2.0).unwrapped is env
+
+
+def test_end_is_terminal_turns_a_time_limit_into_a_termination():
+    from asrn.jax.wrappers import EndIsTerminal
+
+    env, params = gymnax.make("DiscountingChain-bsuite")
+    wrapped = EndIsTerminal(env)
+    _, state = env.reset(jax.random.key(0), params)
+    _, wstate = wrapped.reset(jax.random.key(0), params)
+    step, wstep = jax.jit(env.step), jax.jit(wrapped.step)
+    ends = 0
+    for t in range(2 * int(params.max_steps_in_episode)):
+        k = jax.random.key(t)
+        out, wout = step(k, state, 0, params), wstep(k, wstate, 0, params)
+        state, wstate = out[1], wout[1]
+        assert float(out[2]) == float(wout[2])
+        assert bool(wout[3]) == bool(out[3] or out[4]) and not bool(wout[4])
+        ends += bool(out[4]) and not bool(out[3])
+    assert ends == 2  # the port ends its episodes by truncation, twice in 200 steps

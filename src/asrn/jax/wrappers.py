@@ -88,4 +88,22 @@ class RewardScale(_RewardWrapper):
         return f"{getattr(self._env, 'name', type(self._env).__name__)}+scale{self.reward_scale:g}"
 
 
-__all__ = ["RewardNoise", "RewardScale"]
+class EndIsTerminal(_RewardWrapper):
+    """Every end of an episode is a termination (nothing to bootstrap from), a time limit included:
+    for a port whose episodes end by its time limit where the original terminates (gymnax's
+    DiscountingChain against bsuite's)."""
+
+    def _reward(self, key: jax.Array, reward: jax.Array) -> jax.Array:
+        return reward
+
+    def step(self, key: jax.Array, state: Any, action: Any, params: Any = None) -> tuple[Any, ...]:
+        out = list(super().step(key, state, action, params))
+        if len(out) == 6:  # (obs, state, reward, terminated, truncated, info)
+            out[3] = jnp.logical_or(out[3], out[4])
+            out[4] = jnp.zeros_like(out[4])
+        elif isinstance(out[-1], dict) and "discount" in out[-1]:  # (obs, state, reward, done, info)
+            out[-1] = {**out[-1], "discount": jnp.where(out[3], 0.0, out[-1]["discount"])}
+        return tuple(out)
+
+
+__all__ = ["EndIsTerminal", "RewardNoise", "RewardScale"]

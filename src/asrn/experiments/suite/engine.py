@@ -45,6 +45,10 @@ def build_env(task: Task, wrapped: bool = True) -> tuple[Any, Any]:
         env, params = gymnax.make(task.env, **dict(task.env_kwargs))
     if task.env_params:
         params = params.replace(**dict(task.env_params))
+    if task.end_is_terminal:
+        from asrn.jax.wrappers import EndIsTerminal
+
+        env = EndIsTerminal(env)
     if wrapped and task.wrapper is not None:
         from asrn.jax.wrappers import RewardNoise, RewardScale
 

@@ -86,6 +86,8 @@ class Task:
     wrapper: tuple[str, float] | None = None
     """``("noise", sigma)``: bsuite's RewardNoise; ``("scale", c)``: bsuite's RewardScale."""
     published: tuple[Published, ...] = ()
+    end_is_terminal: bool = False
+    """Whether a time-limit end counts as a termination (:class:`asrn.jax.wrappers.EndIsTerminal`)."""
 
     @property
     def base(self) -> str:
@@ -283,9 +285,8 @@ def _bsuite() -> list[Task]:
         _bsuite_task("DeepSea-bsuite", 150_000, 0.99, 8, 0.5, suffix="-10", env_kwargs={"size": 10}),
         _bsuite_task("DeepSea-bsuite", 150_000, 0.99, 8, 0.5, suffix="-20", env_kwargs={"size": 20}),
         _bsuite_task("UmbrellaChain-bsuite", 150_000, 1.0, 8, 0.5),
-        _bsuite_task("DiscountingChain-bsuite", 150_000, 1.1, 8, 0.5),
-        # No gymnax-blines file for the bandit: DiscountingChain's settings, for bsuite's 10000 episodes.
-        _bsuite_task("SimpleBandit-bsuite", 10_000, 1.0, 8, 0.5),
+        # gymnax's chain ends by its time limit where bsuite's terminates: the end is terminal here.
+        _bsuite_task("DiscountingChain-bsuite", 150_000, 1.1, 8, 0.5, end_is_terminal=True),
     ]
 
 
@@ -375,6 +376,8 @@ TASKS: dict[str, Task] = _table()
 
 SKIPPED = {
     "MNISTBandit-bsuite": "gymnax downloads MNIST when the environment is built; this suite runs offline",
+    "SimpleBandit-bsuite": "gymnax's port redraws the arms' rewards at every reset, i.e. after every pull, so "
+    "every policy earns 0.5 on average: nothing to learn (bsuite's arms stay fixed)",
 }
 """Tasks of the suite's definition that it cannot run, with the reason."""
 

@@ -1,0 +1,167 @@
+"""asrn suite: the task table, refusals before anything is written, resume after an interruption,
+the code digest, and the per-task verdicts."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from asrn.cli import main
+from asrn.experiments.suite import report, tasks
+
+
+def test_the_table_names_a_source_for_every_setting():
+    for t in tasks.TASKS.values():
+        assert t.group in tasks.GROUPS
+        for algo in tasks.ALGOS:
+            assert t.source[algo] in tasks.SOURCES
+            assert t.budget[algo] > 0
+        assert t.r_ref is None or math.isfinite(t.r_ref)
+        assert (t.r_ref is None) == (t.group == "minatar")
+    ids = [t.id for t in tasks.select()]
+    assert "CartPole-v1" in ids and "Catch-bsuite+noise10" in ids and not any("MinAtar" in i for i in ids)
+    assert [t.id for t in tasks.select(["minatar"])] == [t for t in tasks.TASKS if t.endswith("MinAtar")]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--tasks", "CartPole-v2"], "unknown task 'CartPole-v2' (did you mean CartPole-v1"),
+        (["--tasks", "MNISTBandit-bsuite"], "cannot run here"),
+        (["--seeds", "0"], "--seeds"),
+        (["--seed-start", str(2**32)], "2**32"),
+        (["--variant", "uniform-matched"], "needs asrn"),
+        (["--variant", "qrdqn"], "--variant 'qrdqn'"),
+        (["--chunk", "0"], "--chunk"),
+    ],
+)
+def test_bad_input_is_refused_in_one_line_before_anything_is_written(tmp_path, capsys, argv, message):
+    pytest.importorskip("jax")
+    out = tmp_path / "suite"
+    assert main(["suite", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_list_prints_the_table(capsys):
+    assert main(["suite", "--list"]) == 0
+    text = capsys.readouterr().out
+    for t in tasks.TASKS:
+        assert t in text
+    assert "MNISTBandit-bsuite" in text and "not run" in text
+
+
+def _rows(diffs: dict[str, list[float]], base: float = 0.0) -> list[dict]:
+    rows = []
+    for task, d in diffs.items():
+        for seed, x in enumerate(d):
+            for variant, value in (("none", base), ("asrn", base + x), ("uniform-matched", base + x / 2)):
+                rows.append(
+                    {
+                        "task": task,
+                        "group": "bsuite",
+                        "algo": "dqn",
+                        "variant": variant,
+                        "seed": seed,
+                        "final_return": value + 0.01 * seed,
+                        "normalized": value + 0.01 * seed,
+                        "r_ref": 1.0,
+                        "sigma": 0.0,
+                        "asrn_noise_rms": math.nan,
+                    }
+                )
+    return rows
+
+
+def test_verdicts_follow_the_paired_intervals():
+    rows = _rows({"Catch-bsuite": [1.0] * 10, "DeepSea-bsuite-10": [-1.0] * 10, "UmbrellaChain-bsuite": [1, -1] * 5})
+    per = {t["task"]: t["comparisons"]["asrn - none"] for t in report.task_summary(rows)}
+    assert per["Catch-bsuite"]["verdict"] == "helps"
+    assert per["DeepSea-bsuite-10"]["verdict"] == "hurts"
+    assert per["UmbrellaChain-bsuite"]["verdict"] == "unresolved"
+    assert per["UmbrellaChain-bsuite"]["detectable"] > 0
+    agg = report.aggregate(rows)["dqn"]
+    assert agg["verdicts"]["asrn - none"] == {"helps": 1, "hurts": 1, "unresolved": 1}
+    # Per task: 1 (every seed better), 0 (every seed worse), 0.5 (half and half): the mean is 0.5.
+    assert agg["p_improvement"]["asrn > none"]["value"] == pytest.approx(0.5)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    pytest.importorskip("jax")
+    pytest.importorskip("gymnax")
+    from asrn.experiments.suite.run import SuiteConfig
+
+    return SuiteConfig(
+        tasks=("DeepBandit-asrn",),
+        algos=("dqn",),
+        seeds=3,
+        chunk=1,
+        smoke=True,
+        eval_episodes=4,
+        random_episodes=20,
+        curve_points=6,
+    )
+
+
+def _run(path, config, **kw):
+    from asrn._io import OutputDir
+    from asrn.experiments.suite.run import run_suite
+    from asrn.experiments.suite.write import write_outputs
+
+    force = kw.pop("force", False)
+    out = OutputDir(path, force=force)
+    result = run_suite(out, config, force=force, progress=False, **kw)
+    write_outputs(out, config, result, 0.0)
+    return result
+
+
+def test_an_interrupted_suite_resumes_to_the_same_runs(tmp_path, tiny, monkeypatch):
+    from asrn.experiments.suite import run
+
+    whole = _run(tmp_path / "whole", tiny)
+    assert whole.computed == 9 and len(whole.rows) == 9
+    real, calls = run.compute_chunk, []
+
+    def dies_on_the_fourth(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(run, "compute_chunk", dies_on_the_fourth)
+    with pytest.raises(KeyboardInterrupt):
+        _run(tmp_path / "cut", tiny)
+    monkeypatch.setattr(run, "compute_chunk", real)
+    resumed = _run(tmp_path / "cut", tiny)
+    assert resumed.computed == 6  # the three chunks written before the interruption are read back
+    assert (tmp_path / "cut" / "runs.csv").read_bytes() == (tmp_path / "whole" / "runs.csv").read_bytes()
+    sigma = [r["sigma"] for r in resumed.rows if r["variant"] == "uniform-matched"]
+    assert len(set(sigma)) == 1 and sigma[0] > 0
+
+
+def test_a_resume_under_other_training_code_is_refused(tmp_path, tiny, monkeypatch):
+    from asrn._io import UsageError
+    from asrn.experiments.suite import run
+
+    _run(tmp_path / "s", tiny)
+    monkeypatch.setattr(run, "code_digest", lambda modules=run.CODE_MODULES: "0" * 64)
+    with pytest.raises(UsageError, match="other training code"):
+        _run(tmp_path / "s", tiny)
+    again = _run(tmp_path / "s", tiny, force=True)
+    assert again.computed == 9
+
+
+def test_the_rows_hold_what_the_report_reads(tmp_path, tiny):
+    result = _run(tmp_path / "r", tiny)
+    by = {r["variant"]: r for r in result.rows if r["seed"] == 0}
+    assert by["none"]["asrn_noised"] == 0 and not by["none"]["asrn_calibrated"]
+    assert by["asrn"]["asrn_noised"] > 0 and by["asrn"]["asrn_noise_rms"] > 0
+    assert np.isclose(by["uniform-matched"]["sigma"], result.sigmas[("DeepBandit-asrn", "dqn")])
+    for r in result.rows:
+        assert math.isfinite(r["final_return"]) and math.isfinite(r["normalized"])
+    for name in ("runs.csv", "summary.json", "summary.md", "report.html", "figures/forest-dqn.png"):
+        assert (tmp_path / "r" / name).is_file()
