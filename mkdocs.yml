@@ -29,6 +29,7 @@ extra_css:
 hooks:
   - docs/_hooks/math.py
   - docs/_hooks/cli_reference.py
+  - docs/_hooks/suite_tasks.py
 nav:
   - Home: index.md
   - Guide:
@@ -43,6 +44,7 @@ nav:
       - "The manipulative consultant": guide/consultant.md
       - Driving: guide/drive.md
       - The JAX engine: guide/jax.md
+      - Does ASRN help on standard tasks?: guide/suite.md
       - Sweeps, locally and on Ray: guide/sweeps.md
       - Determinism and data guarantees: guide/guarantees.md
       - Speed: guide/speed.md

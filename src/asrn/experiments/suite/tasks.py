@@ -407,6 +407,50 @@ def select(ids: Sequence[str] | None = None, groups: Sequence[str] | None = None
     return [t for t in TASKS.values() if t.id in wanted]
 
 
+def _setting(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, tuple | list):
+        return "[" + ", ".join(map(str, value)) + "]"
+    return str(value)
+
+
+def markdown_table() -> str:
+    """The table as Markdown (the guide prints it): one row per task, then each task's settings."""
+    lines = [
+        "| task | group | DQN steps | PPO steps | settings (DQN / PPO) | R_ref (source) | published returns |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in TASKS.values():
+        ref = "raw returns" if t.r_ref is None else f"{t.r_ref:g} ({t.r_ref_source})"
+        pub = ", ".join(f"{p.algo.upper()} {p.value:g} ({p.source})" for p in t.published) or ""
+        lines.append(
+            f"| `{t.id}` | {t.group} | {t.budget['dqn']:,} | {t.budget['ppo']:,} | "
+            f"{t.source['dqn']} / {t.source['ppo']} | {ref} | {pub} |"
+        )
+    for name, why in SKIPPED.items():
+        lines.append(f"| `{name}` | not run | | | | | {why} |")
+    lines += ["", "Sources:", ""]
+    lines += [f"- `{k}`: {v}" for k, v in SOURCES.items()]
+    lines += ["", "Each task's settings (fields of `DQNConfig` / `PPOConfig`; the rest are their defaults):", ""]
+    for t in TASKS.values():
+        extra = []
+        if t.env_kwargs:
+            extra.append("env " + ", ".join(f"{k}={_setting(v)}" for k, v in t.env_kwargs.items()))
+        if t.env_params:
+            extra.append("params " + ", ".join(f"{k}={_setting(v)}" for k, v in t.env_params.items()))
+        if t.wrapper:
+            extra.append(f"reward wrapper {t.wrapper[0]} {t.wrapper[1]:g}")
+        if t.end_is_terminal:
+            extra.append("a time-limit end is terminal")
+        head = f"- `{t.id}`" + (f" ({'; '.join(extra)})" if extra else "") + ":"
+        lines.append(head)
+        for algo in ALGOS:
+            hyper = ", ".join(f"{k}={_setting(v)}" for k, v in t.hyper[algo].items()) or "the consultant's defaults"
+            lines.append(f"    - {algo.upper()}: {hyper}")
+    return "\n".join(lines) + "\n"
+
+
 __all__ = [
     "ALGOS",
     "EVAL_EPISODES",
@@ -417,6 +461,7 @@ __all__ = [
     "SOURCES",
     "TASKS",
     "Published",
+    "markdown_table",
     "Task",
     "select",
 ]
