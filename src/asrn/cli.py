@@ -56,6 +56,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="asrn",
         description="Adaptive Symmetric Reward Noising: the scheme, the paper's experiments and sweeps.",
+        epilog=(
+            "examples:\n"
+            "  asrn demo                                  # the trap and its cure, about 5 s\n"
+            "  asrn reproduce all                         # every bandit figure of the paper into results/\n"
+            "  asrn study all                             # the studies beyond the paper into results/studies/\n"
+            "  asrn consultant --smoke --out /tmp/consultant-smoke   # the deep experiment (asrn[deep])\n"
+            "  asrn sweep --example fig5-small            # a sweep spec shipped with asrn, to save and run\n"
+            "  asrn COMMAND --help                        # each command's options and examples\n"
+            "\n"
+            "Commands whose results are fixed by the command (reproduce, study) write under results/ unless\n"
+            "--out says otherwise; those that train runs you configure (consultant, drive, sweep) need --out."
+        ),
     )
     parser.add_argument("--version", action="version", version=f"asrn {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -77,7 +77,7 @@ def _rows(path):
 
 
 @pytest.mark.deep
-def test_drive_smoke_end_to_end_with_resume(tmp_path):
+def test_drive_smoke_end_to_end_with_resume(tmp_path, capsys):
     pytest.importorskip("highway_env")
     from asrn.cli import main
     from asrn.experiments.drive import run_seed
@@ -91,6 +91,11 @@ def test_drive_smoke_end_to_end_with_resume(tmp_path):
     # The command resumes it (40 more steps, not 80) and runs the other variant from scratch.
     argv = ["drive", "--smoke", "--variant", "asrn", "normalized", "--seeds", "1", "--out", str(tmp_path)]
     assert main([*argv, "--no-progress"]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]  # the command says where it wrote
+    assert last == (
+        f"asrn drive: wrote episodes.csv, evaluations.csv, summary.json, summary.md, drive.png, drive-seeds.png "
+        f"in {tmp_path}; the runs in {tmp_path / 'runs'}/"
+    )
     done = json.loads((tmp_path / "runs/asrn_s0/done.json").read_text())
     assert done["steps"] == SMOKE.steps and done["finished"] and done["asrn_noised"] > 0
     rows = _rows(tmp_path / "episodes.csv")

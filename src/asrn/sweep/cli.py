@@ -21,8 +21,11 @@ def register(subparsers) -> None:
         epilog=(
             "examples:\n"
             "  asrn sweep --list\n"
-            "  asrn sweep examples/sweeps/fig5-small.toml --out runs/fig5-small\n"
-            "  asrn sweep examples/sweeps/fig5-small.toml --out runs/fig5-small --resume   # after an interruption\n"
+            "  asrn sweep --example                         # the example specs shipped with asrn\n"
+            "  asrn sweep --example fig5-small              # print one; save it: ... > fig5-small.toml\n"
+            "  asrn sweep fig5-small.toml --out runs/fig5-small\n"
+            "  asrn sweep fig5-small.toml --out runs/fig5-small --resume   # after an interruption\n"
+            "  asrn sweep examples/sweeps/fig5-small.toml --out runs/fig5-small   # in a source checkout\n"
             "  asrn sweep SPEC.toml --out DIR --backend ray --address auto\n"
             "  asrn sweep SPEC.toml --out DIR --dry-run"
         ),
@@ -49,6 +52,14 @@ def register(subparsers) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--list", action="store_true", help="list the experiments and their parameters, then exit")
+    p.add_argument(
+        "--example",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="NAME",
+        help="print the example spec NAME shipped with asrn, then exit; alone, list them (default: none)",
+    )
     p.set_defaults(func=_main)
 
 
@@ -67,6 +78,17 @@ def _list() -> int:
     return 0
 
 
+def _example(name: str) -> int:
+    from asrn.sweep.examples import example_names, example_summary, example_text
+
+    if name:
+        sys.stdout.write(example_text(name))
+        return 0
+    for spec in example_names():
+        print(f"{spec}: {example_summary(spec)}")
+    return 0
+
+
 def _main(args: argparse.Namespace) -> int:
     from asrn._io import UsageError, clean_terminal
     from asrn.sweep.backends import check_pool
@@ -76,8 +98,10 @@ def _main(args: argparse.Namespace) -> int:
 
     if args.list:
         return _list()
+    if args.example is not None:
+        return _example(args.example)
     if not args.spec or args.out is None:
-        raise UsageError("give a spec and --out DIR (or --list)")
+        raise UsageError("give a spec and --out DIR (or --list, or --example)")
     if args.max_units < 1:
         raise UsageError(f"--max-units must be >= 1, got {args.max_units}")
     spec = load_spec(args.spec, max_units=args.max_units)

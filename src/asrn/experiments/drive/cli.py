@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from asrn._io import OutputDir, locked_dir
+from asrn._io import OutputDir, clean_terminal, locked_dir
 from asrn._validate import check_int, check_seed
 from asrn.experiments.deep import check_variant, require_deep
 from asrn.experiments.drive.config import DEEP_MODULES, DRIVE_VARIANTS, SMOKE, DriveConfig
@@ -39,9 +40,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--steps", type=int, default=None, metavar="N", help=f"training steps per run (default {DriveConfig.steps})"
     )
-    p.add_argument(
-        "--duration", type=int, default=None, metavar="S", help="episode time limit, seconds (default 100)"
-    )
+    p.add_argument("--duration", type=int, default=None, metavar="S", help="episode time limit, seconds (default 100)")
     p.add_argument("--noise-timing", choices=("replay", "store"), default="replay", help="ASRN noise timing")
     p.add_argument(
         "--matched-sigma",
@@ -104,7 +103,17 @@ def _locked_main(args: argparse.Namespace, out: OutputDir, seeds: list[int], con
             for seed in seeds:
                 _run_and_print(variant, seed, out.path, config, not args.no_progress, args.force)
     print_summary(write_report(out, args.runs_from))
+    print(clean_terminal(wrote_line(out.path, args.report_only)))
     return 0
+
+
+def wrote_line(out_dir: Path, report_only: bool = False) -> str:
+    """Where ``asrn drive`` wrote: the report's files, and the runs (unless it only reported)."""
+    from asrn.experiments.drive.report import REPORT_FILES
+
+    where = os.fspath(out_dir)
+    runs = "" if report_only else f"; the runs in {os.fspath(out_dir / 'runs')}{os.sep}"
+    return f"asrn drive: wrote {', '.join(REPORT_FILES)} in {where}{runs}"
 
 
 def _run_and_print(variant: str, seed: int, out_dir: Path, config: DriveConfig, progress: bool, force: bool) -> None:
@@ -144,4 +153,4 @@ def score_warnings(res: dict, config: DriveConfig) -> list[str]:
     return out
 
 
-__all__ = ["config_from_args", "main", "register"]
+__all__ = ["config_from_args", "main", "register", "wrote_line"]

@@ -1,5 +1,5 @@
-"""``asrn study many-boring|long-games|changing|rebooted|all --out DIR [--agents N --pulls T --seed S --smoke
---force]``."""
+"""``asrn study many-boring|long-games|changing|rebooted|all [--out DIR --agents N --pulls T --seed S --smoke
+--force]`` (``--out`` by default ``results/studies``, as ``asrn reproduce`` writes into ``results``)."""
 
 from __future__ import annotations
 
@@ -25,14 +25,19 @@ def register(subparsers) -> None:
         ),
         epilog=(
             "examples:\n"
-            "  asrn study all --out results/studies\n"
+            "  asrn study all                                # into results/studies\n"
             "  asrn study long-games --agents 200 --out /tmp/long-games\n"
             "  asrn study rebooted --pulls 100000 --out /tmp/rebooted\n"
             "  asrn study all --smoke --out /tmp/studies-smoke   # seconds; its numbers mean nothing"
         ),
     )
     p.add_argument("study", choices=[*ALL_STUDIES, "all"], help="which study, or all")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="output folder (default: results/studies; results-smoke/studies with --smoke)",
+    )
     p.add_argument("--agents", default="1000", metavar="N", help="agents per run (default 1000)")
     p.add_argument(
         "--pulls",
@@ -81,10 +86,12 @@ def _pulls(args: argparse.Namespace) -> int:
 def _main(args: argparse.Namespace) -> int:
     from asrn._io import OutputDir, locked_dir
 
+    if args.out is not None and not args.out.strip():  # not the default folder, not the current one
+        raise UsageError("--out: empty path; name the folder to write into")
     agents, seed = _options(args)
     pulls = _pulls(args)
     studies = list(ALL_STUDIES) if args.study == "all" else [args.study]
-    owner = OutputDir(args.out, force=args.force)
+    owner = OutputDir(args.out or ("results-smoke/studies" if args.smoke else "results/studies"), force=args.force)
     with locked_dir(owner.path, command=f"asrn study {args.study}"):  # one command at a time writes into DIR
         return _run(owner, studies, agents, seed, pulls, args.smoke)
 
@@ -105,7 +112,9 @@ def _run(owner, studies: list[str], agents: int, seed: int, pulls, smoke: bool) 
         if study == "rebooted":
             from asrn.experiments.studies.rebooted import plot_rebooted, run_rebooted
 
-            run_rebooted(owner, agents=agents, pulls=pulls, seed=seed, progress=lambda s: print(s, flush=True))
+            run_rebooted(
+                owner, agents=agents, pulls=pulls, seed=seed, progress=lambda s: print(s, flush=True), smoke=smoke
+            )
             figures[study] = plot_rebooted(owner)
             continue
         run_study(study, owner, agents=agents, seed=seed, smoke=smoke, progress=lambda s: print(s, flush=True))

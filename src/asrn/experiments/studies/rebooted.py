@@ -261,8 +261,10 @@ def run_rebooted(
     pulls: int = PULLS,
     seed: int = 0,
     progress: Callable[[str], None] = print,
+    smoke: bool = False,
 ) -> dict[str, Any]:
-    """Run every condition; write ``rebooted/agents.csv``, ``curves.csv`` and ``summary.json``."""
+    """Run every condition; write ``rebooted/agents.csv``, ``curves.csv`` and ``summary.json`` (marked
+    ``"smoke"`` for a ``--smoke`` run, as the other studies' summaries are)."""
     names = [f"{STUDY}/{f}" for f in ("agents.csv", "curves.csv", "summary.json")]
     owner.claim(*names)
     rows, curves, agent_rows, goods = [], [], [], {}
@@ -289,6 +291,7 @@ def run_rebooted(
         "seed": seed,
         "agents": agents,
         "pulls": pulls,
+        "smoke": smoke,
         "arms": {"mu": list(ARMS.mu), "sigma": list(ARMS.sigma)},
         "learner": asdict(LEARNER),
         "intervals": "95% percentile bootstrap over agents (10000 resamples); groups_of_10: 5%-95% range of "

@@ -76,6 +76,8 @@ def write_studies_report(owner: OutputDir, studies: list[str], figures: dict[str
             from asrn.experiments.studies.rebooted import report_sections
 
             sections.extend(report_sections(owner, figures.get(study, [])))
+            rebooted = read_json(owner.path / study / "summary.json", what=f"{study} summary")
+            smoke = smoke or bool(rebooted.get("smoke"))
             continue
         summary = read_json(owner.path / study / "summary.json", what=f"{study} summary")
         text = QUESTIONS[study] + "\n\n" + "\n\n".join(verdicts(summary, study))
