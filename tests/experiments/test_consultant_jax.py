@@ -1,7 +1,8 @@
-"""The JAX engine's experiment layer: ``asrn consultant --engine jax``, its chunks and resume, the
-sweep entry and the dose-response study, first against a small fake engine (numbers that depend on
-the seed and the condition alone, so that every file can be checked against the table), then, at
-smoke size, against the real agents."""
+"""The consultant on the JAX engine (asrn.experiments.consultant_jax): ``asrn consultant --engine
+jax``, its chunks and resume, the sweep entry and the dose-response study (asrn.experiments.
+dose_response), first against a small fake engine (numbers that depend on the seed and the
+condition alone, so that every file can be checked against the table), then, at smoke size,
+against the real agents."""
 
 from __future__ import annotations
 
@@ -17,15 +18,13 @@ import pytest
 pytest.importorskip("jax")
 
 from asrn._io import OutputDir, UsageError  # noqa: E402
-from asrn.jax import dose, experiment  # noqa: E402
-from asrn.jax.experiment import (  # noqa: E402
-    Condition,
-    JaxConsultantConfig,
-    JaxConsultantParams,
-    check_variants,
-    run_consultant_jax,
-    run_consultant_jax_unit,
-)
+from asrn.experiments.consultant_jax import engine as engine_module  # noqa: E402
+from asrn.experiments.consultant_jax.config import Condition, JaxConsultantConfig, check_variants  # noqa: E402
+from asrn.experiments.consultant_jax.experiment import run_consultant_jax  # noqa: E402
+from asrn.experiments.consultant_jax.sweep import JaxConsultantParams, run_consultant_jax_unit  # noqa: E402
+from asrn.experiments.dose_response import config as dose_config  # noqa: E402
+from asrn.experiments.dose_response import crosscheck, report  # noqa: E402
+from asrn.experiments.dose_response.run import run_dose_response  # noqa: E402
 from asrn.stats import iqm, wilson_interval  # noqa: E402
 
 POINTS = 8
@@ -57,7 +56,6 @@ class FakeProgram:
         res = {k: np.array(v, dtype=np.float64) for k, v in out.items()}
         res["asrn_noised"] = np.array(noised)
         res["asrn_noise_var_sum"] = np.array(var, dtype=np.float64)
-        res["asrn_noise_rms"] = np.sqrt(res["asrn_noise_var_sum"] / np.maximum(res["asrn_noised"], 1))
         res["asrn_calibrated"] = res["asrn_noised"] > 0
         return res
 
@@ -73,6 +71,9 @@ class FakeEngine:
     def program(self, config, batch):
         self.programs += 1
         return FakeProgram(self, batch)
+
+    def code_files(self, config):
+        return {"fake.engine": "f" * 64}
 
 
 def _config(**kw):
@@ -104,8 +105,9 @@ def test_the_run_writes_the_sb3_engines_files_and_records_every_setting(tmp_path
                    "asrn_noise_var_sum", "asrn_noise_rms", "reward_scale"]  # fmt: skip
     assert list(rows[0])[: len(sb3_columns)] == sb3_columns
     assert [(r["variant"], int(r["seed"])) for r in rows] == [(v, s) for v in VARIANTS for s in range(5)]
-    # 5 seeds in chunks of 2: 3 chunks of phase 0, 3 of phase 1, two shapes (3 and 1 conditions).
-    assert engine.calls == 6 and engine.programs == 2
+    # 5 seeds in chunks of 2 (the last one of 1, not padded): 3 chunks of phase 0, 3 of phase 1, four
+    # shapes (3 and 1 conditions, 2 and 1 seeds).
+    assert engine.calls == 6 and engine.programs == 4
     assert sorted(p.name for p in (tmp_path / "jax" / "chunks").glob("*.json")) == [
         f"p{p}-{k:04d}.json" for p in (0, 1) for k in range(3)
     ]
@@ -201,7 +203,7 @@ def test_bad_configuration_is_refused_with_a_clear_error(tmp_path):
 def test_the_command_line_dispatches_to_the_jax_engine(tmp_path, monkeypatch, capsys):
     from asrn.cli import main
 
-    monkeypatch.setattr(experiment, "JaxEngine", FakeEngine)
+    monkeypatch.setattr(engine_module, "JaxEngine", FakeEngine)
     monkeypatch.setenv("XLA_FLAGS", "")  # the command sets one; restored after the test
     out = tmp_path / "run"
     argv = ["consultant", "--engine", "jax", "--smoke", "--seeds", "3", "--chunk", "2", "--no-progress",
@@ -257,18 +259,18 @@ def test_the_dose_response_writes_its_table_summary_and_figure_from_the_runs(tmp
     sb3 = _sb3_folder(tmp_path / "sb3", "dqn", [("none", s, 0.4 + 0.1 * s) for s in range(4)] + [("asrn", 0, 0.9)])
     out = tmp_path / "dose"
     engine = FakeEngine()
-    summary = dose.run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=engine, progress=False,
+    summary = run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=engine, progress=False,
                                      compare=[sb3])  # fmt: skip
     assert engine.programs == 2 and engine.calls == 4  # asrn at c = 1 first (2 x 1 seeds), then the 10 others
     rows = _rows(out / "seeds.csv")
     assert list(rows[0])[:6] == ["algo", "condition", "amount", "seed", "score", "success"]
-    assert len(rows) == 2 * len(dose.AMOUNTS) * 4
+    assert len(rows) == 2 * len(dose_config.AMOUNTS) * 4
     for name in ("summary.json", "summary.md", "dose-response.png", "run.json", "dqn/matched_sigma.json",
                  "cross-check.md", "cross-check.json"):  # fmt: skip
         assert (out / name).is_file(), name
     s = summary["algos"]["dqn"]
     assert s["sigma_matched"] == pytest.approx(2.0)
-    for c in dose.AMOUNTS:
+    for c in dose_config.AMOUNTS:
         key = f"{c:g}"
         for cond in ("asrn", "uniform"):
             mine = [r for r in rows if r["condition"] == cond and float(r["amount"]) == c]
@@ -295,25 +297,25 @@ def test_the_dose_response_writes_its_table_summary_and_figure_from_the_runs(tmp
 def test_the_dose_response_resumes_and_refuses_what_it_cannot_do(tmp_path):
     out = tmp_path / "dose"
     with pytest.raises(KeyboardInterrupt):
-        dose.run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=FakeEngine(fail_at=3), progress=False)
+        run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=FakeEngine(fail_at=3), progress=False)
     engine = FakeEngine()
-    dose.run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=engine, progress=False)
+    run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=engine, progress=False)
     assert engine.calls == 2
     fresh = tmp_path / "fresh"
-    dose.run_dose_response(fresh, ["dqn"], seeds=4, chunk=2, smoke=True, engine=FakeEngine(), progress=False)
+    run_dose_response(fresh, ["dqn"], seeds=4, chunk=2, smoke=True, engine=FakeEngine(), progress=False)
     assert (out / "seeds.csv").read_bytes() == (fresh / "seeds.csv").read_bytes()
     with pytest.raises(UsageError, match="include 1"):
-        dose.run_dose_response(tmp_path / "x", ["dqn"], seeds=2, amounts=(0.0, 2.0), engine=FakeEngine())
+        run_dose_response(tmp_path / "x", ["dqn"], seeds=2, amounts=(0.0, 2.0), engine=FakeEngine())
     with pytest.raises(UsageError, match="one of dqn, ppo"):
-        dose.run_dose_response(tmp_path / "x", ["a2c"], seeds=2, engine=FakeEngine())
+        run_dose_response(tmp_path / "x", ["a2c"], seeds=2, engine=FakeEngine())
 
 
 def test_newcombe_and_paired_intervals_by_hand():
-    d = dose.newcombe_difference(10, 10, 5, 10)
+    d = crosscheck.newcombe_difference(10, 10, 5, 10)
     assert d["value"] == 0.5 and d["low"] < 0.5 < d["high"] <= 1.0
-    same = dose.paired_difference(np.ones(20), np.ones(20), np.mean)
+    same = report.paired_difference(np.ones(20), np.ones(20), np.mean)
     assert (same.value, same.low, same.high) == (0.0, 0.0, 0.0)
-    up = dose.paired_difference(np.arange(20.0) + 1, np.arange(20.0), np.mean)
+    up = report.paired_difference(np.arange(20.0) + 1, np.arange(20.0), np.mean)
     assert (up.value, up.low, up.high) == (1.0, 1.0, 1.0)  # every pair differs by 1: no spread
 
 
@@ -330,7 +332,7 @@ def _real_agents() -> None:
 
 def test_the_real_engine_runs_the_consultant_and_c_zero_is_none(tmp_path):
     _real_agents()
-    from asrn.jax.experiment import run_chunks
+    from asrn.experiments.consultant_jax.chunks import run_chunks
 
     config = _config(chunk=2)
     summary = run_consultant_jax(OutputDir(tmp_path, force=True), config, ["none", "asrn"], seeds=2, progress=False)
@@ -338,13 +340,17 @@ def test_the_real_engine_runs_the_consultant_and_c_zero_is_none(tmp_path):
     assert len(rows) == 4 and summary["variants"]["asrn"]["n_seeds"] == 2
     asrn = [r for r in rows if r["variant"] == "asrn"]
     assert all(r["asrn_calibrated"] == "True" and int(r["asrn_noised"]) > 0 for r in asrn)
-    assert all(float(r["asrn_noise_var_sum"]) == 0 for r in rows if r["variant"] == "none")
+    # none has no ASRN noise: its fields as the SB3 engine writes them (no scheme there)
+    none = [r for r in rows if r["variant"] == "none"]
+    assert [(r["asrn_calibrated"], r["asrn_noised"], r["asrn_noise_var_sum"], r["asrn_noise_rms"]) for r in none] == [
+        ("False", "0", "0.0", "nan")
+    ] * 2
     run = json.loads((tmp_path / "run.json").read_text())
     assert run["hyper"]["steps"] == 256 and run["hyper"]["gamma"] == 0.9 and run["jax"]["versions"]["jax"]
     assert len(run["code_sha256"]) == 1
     # c = 0 is the plain learner: asrn at amount 0 gives the none rows exactly (same shape: no new compile).
     study = run_chunks(OutputDir(tmp_path / "zero", force=True), "z", config, [[Condition("none"),
-                       Condition("asrn", 0.0)]], 2, 0, False, False, experiment.JaxEngine(), "m.json")  # fmt: skip
+                       Condition("asrn", 0.0)]], 2, 0, False, False, engine_module.JaxEngine(), "m.json")  # fmt: skip
     none, zero = study.rows[:2], study.rows[2:]
     assert [r["score"] for r in none] == [r["score"] for r in zero] == [float(r["score"]) for r in rows[:2]]
     assert [r["td_interesting_final"] for r in none] == [r["td_interesting_final"] for r in zero]

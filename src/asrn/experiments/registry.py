@@ -18,7 +18,8 @@ The experiments:
 - ``probe`` (:mod:`asrn.experiments.probe`): synthetic seeded draws that exercise a sweep's
   machinery (resume, failures, crashes, backends) in milliseconds: the one for trying sweeps out;
 - ``consultant`` and ``drive``: the deep experiments, when the ``deep`` extra is installed;
-- ``consultant-jax`` (:mod:`asrn.jax.experiment`): the consultant on the JAX engine (``jax`` extra);
+- ``consultant-jax`` (:mod:`asrn.experiments.consultant_jax.sweep`): the consultant on the JAX engine (``jax``
+  extra; seeds in ``[0, 2**32)``);
 - ``suite-chunk`` (:mod:`asrn.experiments.suite.sweep`): one chunk of seeds of ``asrn suite``,
   the unit its ``--workers`` and ``--backend ray`` run (``jax`` extra).
 """
@@ -56,6 +57,9 @@ class Experiment:
     """Memory one sweep worker process of this experiment takes before its unit allocates
     anything; ``None``: the sweep's figure for an experiment of its kind (light, or needing an
     extra such as torch; :func:`asrn.sweep.backends.worker_bytes`)."""
+    seed_limit: int | None = None
+    """Seeds the experiment takes are below this (the JAX engine's ``2**32``); ``None``: every seed
+    of ``[0, 2**63)``. A sweep with ``seeding = "common"`` refuses others when its spec is read."""
 
     def param_types(self) -> dict[str, type]:
         """Field name -> scalar type, in declaration order."""
@@ -146,7 +150,7 @@ EXPERIMENT_MODULES: dict[str, tuple[str, str | None]] = {
     "karmed": ("asrn.experiments.studies.sweep", None),
     "consultant": ("asrn.experiments.consultant", "deep"),
     "drive": ("asrn.experiments.drive", "deep"),
-    "consultant-jax": ("asrn.jax.experiment", "jax"),
+    "consultant-jax": ("asrn.experiments.consultant_jax.sweep", "jax"),
     "suite-chunk": ("asrn.experiments.suite.sweep", "jax"),
 }
 """Name -> (the module that registers it, the extra it needs): every experiment of the package."""

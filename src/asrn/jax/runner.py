@@ -329,13 +329,18 @@ class ChunkStore:
         return OutputDir(self.root, force=True)
 
     def _check_folders(self) -> None:
-        """Every folder down to ``chunks/`` that exists must be a real folder (no link, no file)."""
+        """Every folder down to ``chunks/`` that exists must be a real folder (no link, no file);
+        the root may be a link the user named, to a folder."""
+        if self.root.exists() and not self.root.is_dir():
+            raise UsageError(f"{os.fspath(self.root)!r} exists and is not a folder")
+        if self.root.is_symlink() and not self.root.exists():
+            raise UsageError(f"{os.fspath(self.root)!r} is a broken symbolic link")
         here = self.root
         for part in (*PurePosixPath(self.folder).parts, CHUNKS):
             here = here / part
             try:
                 st = here.lstat()
-            except FileNotFoundError:
+            except (FileNotFoundError, NotADirectoryError):
                 return
             if stat.S_ISLNK(st.st_mode):
                 raise UsageError(f"{os.fspath(here)!r} is a symbolic link; asrn writes only into real folders")
@@ -687,14 +692,17 @@ def run(
     compute: Callable[[Chunk], tuple[Sequence[Mapping[str, Any]], Mapping[str, np.ndarray], Mapping[str, Any]]],
     progress: bool = True,
     label: str = "chunks",
+    bar: Any = None,
 ) -> list[Done]:
     """Every chunk of ``chunks``, in order: read from the store when done, else computed by
     ``compute(chunk) -> (rows, arrays, meta)`` and written at once (with the seconds it took and
     the chunk's seeds and conditions in its meta). The store must be prepared, and its chunk paths
-    checked (:meth:`ChunkStore.check_free`) before the first compile."""
+    checked (:meth:`ChunkStore.check_free`) before the first compile. ``bar``: a progress bar of
+    the caller's (:func:`progress_bar`) to advance, kept open; else one of its own."""
     if store._writer is None:
         raise RuntimeError("run() needs a prepared store (ChunkStore.prepare)")
-    bar = progress_bar(len(chunks), progress, label)
+    own = bar is None
+    bar = progress_bar(len(chunks), progress, label) if own else bar
     out = []
     try:
         for chunk in chunks:
@@ -710,7 +718,8 @@ def run(
             out.append(Done(chunk, got["rows"], got["arrays"], got["meta"], computed))
             bar.update(1)
     finally:
-        bar.close()
+        if own:
+            bar.close()
     return out
 
 

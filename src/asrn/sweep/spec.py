@@ -216,6 +216,10 @@ def parse_spec(data: dict[str, Any], max_units: int = MAX_UNITS) -> SweepSpec:
     grid_in = _table(data, "grid")
     _check_size(data.get("seeds"), grid_in, max_units)
     seeds = _seeds(data.get("seeds"))
+    if exp.seed_limit is not None and seeding == "common" and max(seeds) >= exp.seed_limit:
+        limit = exp.seed_limit
+        shown = f"2**{limit.bit_length() - 1}" if limit & (limit - 1) == 0 else str(limit)
+        raise ValueError(f"seeds: experiment {name!r} takes seeds in [0, {shown}) (seeding 'common'), got {max(seeds)}")
 
     params_in = _table(data, "params")
     params = {}

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from asrn._io import OutputDir, read_json
+from asrn._io import UsageError, read_json
 from asrn._validate import check_int, check_seed
 from asrn.experiments.consultant.config import ALGO_NAMES, ConsultantConfig
 from asrn.experiments.deep import VARIANTS, require_deep
@@ -26,20 +26,26 @@ def register(subparsers: Any) -> None:
             "  asrn consultant --algo dqn --variant none uniform asrn --seeds 20 --out runs/consultant-dqn\n"
             "  asrn consultant --algo dqn --variant none --sigma 0 --seeds 10 --out runs/sanity   # the sanity check\n"
             "  asrn consultant --engine jax --algo ppo --seeds 1000 --out runs/consultant-jax\n"
+            "  asrn consultant --engine jax --dose-response dqn --seeds 200 --chunk 25 --out runs/dose\n"
+            "  asrn consultant --engine jax --dose-response --report-only --out runs/dose   # redraw from the chunks\n"
             "  asrn consultant --smoke --out /tmp/consultant-smoke   # seconds; its numbers mean nothing"
         ),
     )
-    p.add_argument("--algo", choices=ALGO_NAMES, default="dqn", help="the learner (default dqn)")
-    p.add_argument("--variant", choices=VARIANTS, nargs="+", default=list(DEFAULT_VARIANTS),
+    # Defaults of None stand for the values the help names, so that an option the user gave can be
+    # told from one left alone (--dose-response and --report-only refuse those they do not take).
+    p.add_argument("--algo", choices=ALGO_NAMES, default=None, help="the learner (default dqn)")
+    p.add_argument("--variant", choices=VARIANTS, nargs="+", default=None,
                    help="variants to run (default: none uniform asrn; qrdqn with dqn only)")  # fmt: skip
-    p.add_argument("--seeds", type=int, default=20, metavar="N", help="seeds per variant (default 20)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N", help="seeds per variant (default 20)")
     p.add_argument(
-        "--seed-start", type=int, default=0, metavar="S", help="the first seed (default 0): seeds S .. S+N-1"
+        "--seed-start", type=int, default=None, metavar="S", help="the first seed (default 0): seeds S .. S+N-1"
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (an interrupted run resumes from it)")
     p.add_argument("--sigma", type=float, default=None, help="interesting reward std (default 10; 0: the sanity check)")
     p.add_argument("--steps", type=int, default=None, help="training steps per run (default: the algorithm's)")
-    p.add_argument("--noise-timing", choices=("replay", "store"), default="replay", help="ASRN noise timing")
+    p.add_argument(
+        "--noise-timing", choices=("replay", "store"), default=None, help="ASRN noise timing (default replay)"
+    )
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--smoke", action="store_true", help="a seconds-long run of the same code path")
     p.add_argument("--force", action="store_true", help="discard the runs an earlier call left in --out and start over")
@@ -48,6 +54,9 @@ def register(subparsers: Any) -> None:
                    help="sb3: one Stable-Baselines3 process per seed (default); jax: every seed of a chunk in one "
                    "compiled program (dqn/ppo; needs asrn[jax])")  # fmt: skip
     p.add_argument("--chunk", type=int, default=None, help="jax engine: seeds per compiled batch and file (default 50)")
+    p.add_argument("--report-only", action="store_true",
+                   help="jax engine: rewrite the tables, summary and figures from the chunks in --out, computing "
+                   "nothing (the settings are those their manifest records)")  # fmt: skip
     p.add_argument("--dose-response", nargs="*", choices=("dqn", "ppo"), default=None, metavar="ALGO",
                    help="jax engine: the dose-response study (asrn c*N_b vs uniform c*sigma_matched, c in "
                    "0..4) for these algorithms (default: dqn ppo)")  # fmt: skip
@@ -58,7 +67,8 @@ def register(subparsers: Any) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> ConsultantConfig:
-    overrides: dict[str, Any] = {"algo": args.algo, "smoke": bool(args.smoke), "noise_timing": args.noise_timing}
+    overrides: dict[str, Any] = {"algo": args.algo or "dqn", "smoke": bool(args.smoke)}
+    overrides["noise_timing"] = args.noise_timing or "replay"
     if args.sigma is not None:
         overrides["sigma_interesting"] = args.sigma
     if args.steps is not None:
@@ -67,22 +77,29 @@ def config_from_args(args: argparse.Namespace) -> ConsultantConfig:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.engine == "jax" or args.dose_response is not None or args.chunk is not None or args.compare:
-        from asrn.jax.cli import main as jax_main  # lazy: importing asrn never imports jax
+    jax_options = args.dose_response is not None or args.chunk is not None or args.compare or args.report_only
+    # the JAX engine's command lines import no JAX until they have checked that the extra is there
+    if args.dose_response is not None:
+        from asrn.experiments.dose_response.cli import main as dose_main
+
+        return dose_main(args)
+    if args.engine == "jax" or jax_options:
+        from asrn.experiments.consultant_jax.cli import main as jax_main
 
         return jax_main(args)
     from asrn.experiments.consultant.experiment import run_consultant
     from asrn.experiments.consultant.report import summary_lines
 
-    _require_deep(args.variant)
+    variants = list(args.variant or DEFAULT_VARIANTS)
+    _require_deep(variants)
     config = config_from_args(args)
-    seeds = check_int("--seeds", args.seeds, minimum=1)
-    start = check_seed(args.seed_start, "--seed-start")
+    seeds = check_int("--seeds", 20 if args.seeds is None else args.seeds, minimum=1)
+    start = check_seed(0 if args.seed_start is None else args.seed_start, "--seed-start")
     check_seed(start + seeds - 1, "--seed-start + --seeds - 1")
     workers = check_int("--workers", args.workers, minimum=1)
-    summary = run_consultant(
-        OutputDir(args.out, force=True), config, args.variant, seeds, start, args.force, workers, not args.no_progress
-    )
+    if args.out is None or not str(args.out).strip():
+        raise UsageError("--out: empty path; name the folder to write into")
+    summary = run_consultant(args.out, config, variants, seeds, start, args.force, workers, not args.no_progress)
     print("\n".join(summary_lines(summary)))
     seconds = read_json(Path(args.out) / "run.json", "consultant run file")["unit_seconds"]
     shown = os.fspath(Path(args.out) / "summary.json")
@@ -101,8 +118,7 @@ def reproduce_consultant(out: Path, force: bool = False, progress: bool = True) 
 
     _require_deep(list(DEFAULT_VARIANTS))
     target = Path(out) / "consultant"
-    outdir = OutputDir(target, force=True)
-    summary = run_consultant(outdir, ConsultantConfig(), DEFAULT_VARIANTS, 20, 0, force, 1, progress)
+    summary = run_consultant(target, ConsultantConfig(), DEFAULT_VARIANTS, 20, 0, force, 1, progress)
     print("\n".join(summary_lines(summary)))
     return 0
 

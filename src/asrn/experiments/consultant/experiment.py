@@ -60,9 +60,34 @@ def run_consultant(
     """
     variants = _check_variants(config, variants)
     _check_size(variants, seeds)
-    outdir = out if isinstance(out, OutputDir) else OutputDir(out, force=True)
+    path = Path(out.path if isinstance(out, OutputDir) else out)
+    first = [v for v in variants if v != MATCHED]
+    # The files of another run (another engine's, other settings') are replaced only with force.
+    replace = force or _same_run(path, _spec(config, _params(config), first, seeds, seed_start))
+    outdir = OutputDir(path, force=replace)
     with locked_dir(outdir.path, command="asrn consultant"):  # one command at a time in the folder
         return _run_locked(outdir, config, variants, seeds, seed_start, force, workers, progress)
+
+
+def _same_run(path: Path, spec: dict[str, Any]) -> bool:
+    """Whether ``path`` holds an earlier pass of this run: its first sweep has this spec and its
+    ``run.json``, if any, is the SB3 engine's."""
+    from asrn.sweep import SweepDirError, read_manifest
+    from asrn.sweep.spec import parse_spec
+
+    try:
+        manifest = read_manifest(path / SWEEP_DIR)
+    except SweepDirError:
+        return False
+    if manifest.get("spec_digest") != parse_spec(spec).digest():
+        return False
+    if (path / "run.json").exists():
+        try:
+            run = read_json(path / "run.json", "consultant run file")
+        except ValueError:
+            return False
+        return isinstance(run, dict) and run.get("engine", "sb3") == "sb3" and run.get("experiment") == "consultant"
+    return True
 
 
 def _run_locked(
