@@ -16,10 +16,18 @@ $(VENV)/.core: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -e .
 	touch $@
 
-# Everything the tests use. torch is pinned to the CPU build this machine keeps on disk and is
-# installed before the deep extra, so that no CUDA build is pulled in.
+# Where torch comes from. It is installed before the deep extra, so that the extra finds it and
+# pulls in no other build. Empty (the default): pip's configured sources, which on the machines
+# this project is developed on hold the CPU build. On an ordinary machine, where PyPI's torch is a
+# CUDA build of several GB, take the CPU build from PyTorch's index:
+#   make test TORCH_INDEX=https://download.pytorch.org/whl/cpu
+TORCH_VERSION ?= 2.13.0
+TORCH_INDEX ?=
+TORCH_PIP_ARGS := $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
+
+# Everything the tests use (a 2.8 GB environment with the CPU build of torch).
 $(VENV)/.dev: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install torch==2.13.0
+	$(BIN)/pip install $(TORCH_PIP_ARGS) torch==$(TORCH_VERSION)
 	$(BIN)/pip install -e ".[deep,ray,dev,jax]"
 	touch $@
 
@@ -47,14 +55,18 @@ test: lint $(VENV)/.docs
 docs: $(VENV)/.docs
 	$(BIN)/mkdocs build --strict
 
-# The built wheel and sdist pass `twine check`; the wheel, installed into a fresh virtual
-# environment (its dependencies from pip), imports and runs `asrn demo --smoke`.
+# The built wheel and sdist pass `twine check` and hold what they must (tests/test_release.py
+# lists them); the wheel, installed into a fresh virtual environment (its dependencies from pip),
+# imports, runs `asrn demo --smoke` and finds the example sweep specs it ships.
 INSTALL_TEST := build/install-test
 install-test: $(VENV)/.dev
 	rm -rf $(INSTALL_TEST)
 	$(BIN)/python -m build --no-isolation --outdir $(INSTALL_TEST)/dist .
 	$(BIN)/twine check --strict $(INSTALL_TEST)/dist/*
+	ASRN_DIST=$(INSTALL_TEST)/dist $(BIN)/pytest -q tests/test_release.py
 	$(BIN)/python -m venv $(INSTALL_TEST)/venv
 	$(INSTALL_TEST)/venv/bin/pip install --quiet --disable-pip-version-check $(INSTALL_TEST)/dist/*.whl
 	cd $(INSTALL_TEST) && venv/bin/python -c "import asrn; print('asrn', asrn.__version__, 'from', asrn.__file__)"
 	cd $(INSTALL_TEST) && venv/bin/asrn demo --smoke
+	cd $(INSTALL_TEST) && venv/bin/asrn sweep --example fig5-small > fig5-small.toml
+	cd $(INSTALL_TEST) && venv/bin/asrn sweep fig5-small.toml --out sweep --dry-run

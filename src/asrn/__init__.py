@@ -13,7 +13,7 @@ Gymnasium only, never torch, Stable-Baselines3, Ray, highway-env or matplotlib.
 import asrn.envs  # noqa: F401  (registers the Gymnasium ids)
 from asrn.scheme import ASRN, ASRNBatch, ASRNConfig, ASRNFit, UniformNoise, bin_index, fit, noise_std, noised_rewards
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "ASRN",
