@@ -19,6 +19,7 @@ from asrn.stats import (
     mcnemar_test,
     newcombe_paired_difference,
     paired_detectable_difference,
+    paired_permutation_test,
     paired_probability_of_improvement,
     paired_share_at_least,
     paired_success_power,
@@ -200,6 +201,39 @@ def test_sign_test_drops_ties_and_is_mcnemar_on_successes():
     xs, ys = table(30, 12, 4, 10)
     assert sign_test(xs.astype(float), ys.astype(float)) == mcnemar_test(xs, ys)
     assert sign_test(x, x) == 1.0
+
+
+# -- the paired permutation test -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n", [5, 9, 12])
+def test_permutation_test_enumerates_small_samples_exactly_as_scipy(n):
+    rng = np.random.default_rng(n)
+    x, y = rng.normal(0.4, 1, n), rng.normal(0, 1, n)
+    ref = sps.permutation_test(
+        (x, y), lambda a, b, axis=-1: np.mean(a - b, axis=axis), permutation_type="samples", n_resamples=np.inf
+    ).pvalue
+    assert paired_permutation_test(x, y) == pytest.approx(ref, abs=1e-12)
+    # Written out: all 2^n flips of the differences.
+    d = x - y
+    flips = [abs(np.mean(np.array(s) * d)) >= abs(d.mean()) - 1e-12 for s in itertools.product((-1, 1), repeat=n)]
+    assert paired_permutation_test(x, y) == pytest.approx(np.mean(flips))
+
+
+def test_permutation_test_with_random_flips():
+    rng = np.random.default_rng(3)
+    base = rng.normal(size=400)
+    x = base + rng.normal(0.0, 0.3, 400)
+    p_null = paired_permutation_test(x, base, n_resamples=4000, seed=1)
+    d = x - base
+    z = abs(d.mean()) / (d.std(ddof=1) / 20)
+    assert p_null == pytest.approx(2 * (1 - NormalDist().cdf(z)), abs=0.03)  # the z test's p, large n
+    shifted = paired_permutation_test(x + 0.2, base, n_resamples=4000, seed=1)
+    assert shifted == 1 / 4001  # no flip comes near: the smallest p a Monte Carlo test gives
+    assert paired_permutation_test(x, x.copy()) == 1.0
+    assert paired_permutation_test(x, base, n_resamples=999, seed=2, batch=100) == paired_permutation_test(
+        x, base, n_resamples=999, seed=2, batch=999
+    )
 
 
 # -- Holm -----------------------------------------------------------------------------------------

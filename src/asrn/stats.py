@@ -391,6 +391,38 @@ def sign_test(x: np.ndarray, y: np.ndarray, mid_p: bool = False) -> float:
     return _two_sided_sign_p(int(np.sum(x > y)), int(np.sum(x < y)), bool(mid_p))
 
 
+def paired_permutation_test(
+    x: np.ndarray, y: np.ndarray, n_resamples: int = 10000, seed: int = 0, batch: int = 1000
+) -> float:
+    """Two-sided p-value of the paired permutation (sign-flip) test that the mean of ``x - y`` is 0.
+
+    Under the null each pair's difference is as likely to have either sign, so the observed mean
+    difference is compared with the means of the differences under random sign flips: the p-value
+    is the share of flips whose mean is at least as far from 0 as the observed one. With ``2^n <=
+    n_resamples`` every one of the ``2^n`` flips is enumerated (exact); otherwise ``n_resamples``
+    random flips (seed ``seed``) give ``(1 + hits) / (n_resamples + 1)``, which is never 0 and keeps
+    the test valid (Phipson and Smyth 2010): its smallest value is ``1 / (n_resamples + 1)``.
+    """
+    x, y = _pairs(x, y)
+    n_resamples = check_int("n_resamples", n_resamples, minimum=1)
+    batch = check_int("batch", batch, minimum=1)
+    d = x - y
+    n = d.size
+    observed = abs(d.mean())
+    # Flips whose mean equals the observed one up to rounding count as "as far" (ties of the sum).
+    bar = observed - 1e-12 * max(observed, np.abs(d).mean())
+    if n < 63 and 2**n <= n_resamples:
+        signs = ((np.arange(2**n)[:, None] >> np.arange(n)) & 1) * 2 - 1
+        return float(np.mean(np.abs((signs * d).mean(axis=1)) >= bar))
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for start in range(0, n_resamples, batch):
+        m = min(batch, n_resamples - start)
+        signs = rng.integers(0, 2, size=(m, n)) * 2 - 1
+        hits += int(np.sum(np.abs((signs * d).mean(axis=1)) >= bar))
+    return float((1 + hits) / (n_resamples + 1))
+
+
 def holm_adjust(p_values: np.ndarray) -> np.ndarray:
     """Holm's step-down adjustment of a family of p-values, in their given order.
 

@@ -37,6 +37,7 @@ from asrn.learners.fast import simulate
 from asrn.learners.reboot import reboot_count, reboot_due, reboot_pulls
 from asrn.learners.tabular import TabularConfig, TabularQAgent, run_tabular
 from asrn.scheme import ASRN, ASRNBatch, ASRNConfig
+from asrn.stats import holm_adjust
 
 T, P, K, BINS = 12, 6, 4, 2
 """The tiny game of the traces: one reboot at pull 6; K = 4 recorded, the fit at the 5th reward."""
@@ -294,14 +295,22 @@ def test_the_paired_family_is_holm_adjusted_and_reads_its_direction():
     assert by_pair[("rasrn", "asrn")]["verdict"] == "higher" and by_pair[("rasrn", "asrn")]["better"] == 300
     assert by_pair[("asrn-early", "asrn")]["verdict"] == "lower"
     assert by_pair[("rasrn", "asrn")]["mean_difference"]["value"] == pytest.approx(0.01)
+    assert by_pair[("rasrn", "asrn")]["p_value"] == 1 / 10001  # no sign flip comes near: the floor
     same = by_pair[("rasrn-eps", "asrn")]
     assert same["p_value"] == same["p_holm"] == 1.0 and same["verdict"] == "no difference resolved"
     assert same["p_x_beats_y"]["value"] == 0.5 and same["ties"] == 300
     for c in out:
         assert c["p_value"] <= c["p_holm"] <= 1.0
-    # Holm over the family: the smallest p-value times the family's size.
+    # Holm over the family, against its definition.
+    assert [c["p_holm"] for c in out] == pytest.approx(holm_adjust(np.array([c["p_value"] for c in out])))
     smallest = min(out, key=lambda c: c["p_value"])
     assert smallest["p_holm"] == pytest.approx(min(1.0, len(out) * smallest["p_value"]))
+    # The verdict follows the mean, not the count of agents: most agents better, the mean lower.
+    mixed = base.copy()
+    mixed[:200] += 0.01
+    mixed[200:] -= 0.05
+    row = {c["x"]: c for c in compare({**goods, "reboot-eps-nonoise": mixed}, seed=1)}["reboot-eps-nonoise"]
+    assert row["better"] == 200 and row["worse"] == 100 and row["verdict"] == "lower"
 
 
 def test_bad_reboot_settings_are_refused():

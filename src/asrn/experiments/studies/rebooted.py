@@ -29,8 +29,9 @@ The controls a reviewer asks of the remedies, each one change away from a condit
   and ``asrn``).
 
 Every comparison of :data:`COMPARISONS` is paired (agent ``i`` of two conditions is one seed): the
-mean difference of good shares with a bootstrap interval over agents, the paired probability that
-an agent does better under the first, the sign test, and Holm's adjustment across the family.
+mean difference of good shares with a bootstrap interval over agents and the paired permutation
+test of it, Holm-adjusted across the family, beside the paired probability that an agent does
+better under the first condition.
 
 A reboot happens at pull ``i != 0`` with ``i % P == 0``, before that pull's choice, when the scheme's
 own procedure starts over (:mod:`asrn.learners.reboot`). Every condition is one
@@ -63,7 +64,7 @@ from asrn.envs.karmed import KArms
 from asrn.learners.reboot import reboot_pulls
 from asrn.learners.tabular import TabularConfig
 from asrn.scheme import ASRNConfig
-from asrn.stats import bootstrap_ci, holm_adjust, paired_probability_of_improvement, sign_test
+from asrn.stats import bootstrap_ci, holm_adjust, paired_permutation_test, paired_probability_of_improvement
 
 STUDY = "rebooted"
 PULLS = 10**6
@@ -111,6 +112,8 @@ COMPARISONS = (
 all of them."""
 ALPHA = 0.05
 """Family-wise level of the comparisons' verdicts."""
+PERMUTATIONS = 10000
+"""Random sign flips of each comparison's permutation test."""
 AGENT_FIELDS = ["condition", "pulls", "agent", "good_share", "gain"]
 CURVE_FIELDS = ["condition", "asrn", "refit", "pull", "pulls_in_bin", "good_share"]
 
@@ -297,11 +300,12 @@ def run_rebooted(
         "intervals": "95% percentile bootstrap over agents (10000 resamples); groups_of_10: 5%-95% range of "
         "the means of consecutive groups of 10 agents",
         "rows": rows,
-        "comparisons_method": f"paired over agents (agent i of two conditions is one seed): mean difference of "
-        f"good shares with a 95% percentile bootstrap over agents; P(x > y), the share of agents doing better "
-        f"under x, ties half, with a 95% bootstrap over agents; the two-sided sign test (exact binomial on the "
-        f"agents that differ); Holm's adjustment across the {len(COMPARISONS)} comparisons; verdict at a "
-        f"family-wise {ALPHA}",
+        "comparisons_method": f"paired over agents (agent i of two conditions is one seed): the mean difference "
+        f"of good shares x - y with a 95% percentile bootstrap over agents; its two-sided paired permutation test "
+        f"({PERMUTATIONS} random sign flips, so no p-value is below 1/{PERMUTATIONS + 1}); Holm's adjustment of "
+        f"those p-values across the {len(COMPARISONS)} comparisons, a verdict where the adjusted p-value is below "
+        f"{ALPHA}; beside it P(x > y), the share of agents doing better under x (ties half), with a 95% bootstrap "
+        f"over agents",
         "comparisons": compare(goods, seed),
         "calibration_scan": [{"calibration": k, "condition": scan_name(k, pulls)} for k in scan_calibrations(pulls)],
     }
@@ -328,7 +332,7 @@ def compare(goods: dict[str, np.ndarray], seed: int) -> list[dict[str, Any]]:
                 "better": int(np.sum(a > b)),
                 "worse": int(np.sum(a < b)),
                 "ties": int(np.sum(a == b)),
-                "p_value": sign_test(a, b),
+                "p_value": paired_permutation_test(a, b, n_resamples=PERMUTATIONS, seed=seed),
             }
         )
     adjusted = holm_adjust(np.array([c["p_value"] for c in out]))
@@ -339,11 +343,11 @@ def compare(goods: dict[str, np.ndarray], seed: int) -> list[dict[str, Any]]:
 
 
 def verdict(c: dict[str, Any]) -> str:
-    """``higher`` / ``lower`` where the Holm-adjusted sign test rejects at :data:`ALPHA` (the direction
-    the paired agents go), else ``no difference resolved``."""
+    """``higher`` / ``lower`` (the sign of the mean difference) where the Holm-adjusted permutation
+    test rejects at :data:`ALPHA`, else ``no difference resolved``."""
     if c["p_holm"] >= ALPHA:
         return "no difference resolved"
-    return "higher" if c["better"] > c["worse"] else "lower"
+    return "higher" if c["mean_difference"]["value"] > 0 else "lower"
 
 
 # -- the figure -----------------------------------------------------------------------------------
@@ -470,7 +474,7 @@ def _fmt(e: dict[str, Any], digits: int) -> str:
 
 
 def _p(p: float) -> str:
-    return "< 1e-300" if p < 1e-300 else f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
+    return f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
 
 
 def table(summary: dict[str, Any]) -> list[dict[str, str]]:
@@ -500,7 +504,7 @@ def comparison_table(summary: dict[str, Any]) -> list[dict[str, str]]:
                 "mean x - y [95% CI]": _fmt(c["mean_difference"], 3),
                 "P(x > y) [95% CI]": _fmt(c["p_x_beats_y"], 3),
                 "agents better / worse / tied": f"{c['better']} / {c['worse']} / {c['ties']}",
-                "sign test p": _p(c["p_value"]),
+                "permutation p": _p(c["p_value"]),
                 "Holm p": _p(c["p_holm"]),
                 "verdict": c["verdict"],
             }
@@ -537,8 +541,8 @@ def report_sections(owner: OutputDir, figures: list[Path]) -> list:
         n = len(summary["comparisons"])
         family = (
             f"The family of {n} paired comparisons, each on the agents' good shares: {summary['comparisons_method']}. "
-            f"The Holm column is the sign test's p-value adjusted by Holm's step-down method across these {n} "
-            f"comparisons; a verdict is higher or lower where it is below {ALPHA}."
+            f"The Holm column is the permutation test's p-value adjusted by Holm's step-down method across these "
+            f"{n} comparisons; a verdict is higher or lower where it is below {ALPHA}."
         )
         sections.append(Section(title=f"{STUDY}: paired comparisons", text=family, table=comparison_table(summary)))
     if summary.get("calibration_scan"):
