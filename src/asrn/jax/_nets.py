@@ -76,6 +76,16 @@ def resolve_torso(torso: str, obs_shape: tuple[int, ...]) -> str:
     return torso
 
 
+def check_net_arch(net_arch: Any) -> tuple[int, ...]:
+    """``net_arch`` as a tuple of positive widths (a list is accepted), or ``ValueError``."""
+    ok = isinstance(net_arch, list | tuple) and all(
+        isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in net_arch
+    )
+    if not ok:
+        raise ValueError(f"net_arch must be a sequence of integer widths >= 1 (or None), got {net_arch!r}")
+    return tuple(net_arch)
+
+
 def _image(x: jax.Array, obs_shape: tuple[int, ...]) -> jax.Array:
     """Flat rows ``[..., prod(obs_shape)]`` as images ``[..., H, W, C]``."""
     return x.reshape(x.shape[:-1] + tuple(obs_shape))
@@ -85,22 +95,21 @@ def _flat_features(x: jax.Array) -> jax.Array:
     return x.reshape(x.shape[:-3] + (-1,))
 
 
-class TorchConv(nn.Module):
-    """A 2-D convolution (stride 1, no padding) initialised as torch's ``nn.Conv2d``."""
+def torch_conv(x: jax.Array) -> nn.Conv:
+    """The torso's convolution (stride 1, no padding) initialised as torch's ``nn.Conv2d``, for inputs ``x``."""
+    return nn.Conv(
+        CONV_CHANNELS,
+        (CONV_KERNEL, CONV_KERNEL),
+        padding="VALID",
+        kernel_init=nn.initializers.variance_scaling(1 / 3, "fan_in", "uniform"),
+        bias_init=_torch_bias_init(x.shape[-1] * CONV_KERNEL * CONV_KERNEL),
+    )
 
-    features: int
-    kernel: int
 
-    @nn.compact
-    def __call__(self, x: jax.Array) -> jax.Array:
-        fan_in = x.shape[-1] * self.kernel * self.kernel
-        return nn.Conv(
-            self.features,
-            (self.kernel, self.kernel),
-            padding="VALID",
-            kernel_init=nn.initializers.variance_scaling(1 / 3, "fan_in", "uniform"),
-            bias_init=_torch_bias_init(fan_in),
-        )(x)
+def has_conv(params: Any) -> bool:
+    """Whether a network's ``params`` hold the convolution torso."""
+    inner = params.get("params", params) if hasattr(params, "get") else params
+    return "Conv_0" in inner
 
 
 class QNetwork(nn.Module):
@@ -118,7 +127,8 @@ class QNetwork(nn.Module):
     def __call__(self, obs: jax.Array) -> jax.Array:
         x = obs
         if self.torso == "conv":
-            x = nn.relu(TorchConv(CONV_CHANNELS, CONV_KERNEL)(_image(x, self.obs_shape)))
+            x = _image(x, self.obs_shape)
+            x = nn.relu(torch_conv(x)(x))
             x = nn.relu(TorchDense(CONV_DENSE)(_flat_features(x)))
         else:
             for width in self.hidden:

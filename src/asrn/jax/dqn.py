@@ -78,6 +78,9 @@ class DQNConfig:
     net_width: int = 64
     net_depth: int = 2
     """The MLP's hidden layers (``net_depth`` of ``net_width`` ReLU units; not used by the convolution)."""
+    net_arch: tuple[int, ...] | None = None
+    """The hidden widths, layer by layer, as SB3's ``net_arch`` (e.g. ``(120, 84)``); ``None``:
+    ``net_depth`` layers of ``net_width``."""
     torso: str = "auto"
     """The network's torso: ``"auto"`` (the MinAtar paper's convolution for an image observation of
     rank 3, else an MLP), ``"mlp"`` (any observation, flattened) or ``"conv"``."""
@@ -104,6 +107,8 @@ class DQNConfig:
         check_real("max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
         check_choice("noise_timing", self.noise_timing, NOISE_TIMINGS)
         check_choice("torso", self.torso, TORSOS)
+        if self.net_arch is not None:
+            object.__setattr__(self, "net_arch", _nets.check_net_arch(self.net_arch))
         if self.steps % self.train_freq:
             raise ValueError(f"steps must be a multiple of train_freq ({self.train_freq}), got {self.steps}")
         if self.learning_starts >= self.steps:
@@ -113,6 +118,8 @@ class DQNConfig:
 
     @property
     def hidden(self) -> tuple[int, ...]:
+        if self.net_arch is not None:
+            return self.net_arch
         return (self.net_width,) * self.net_depth
 
     @property
@@ -206,7 +213,7 @@ def greedy_actions(cfg: DQNConfig, params: Any, obs: jax.Array, obs_shape: tuple
         obs = _nets.flat_rows(obs, tuple(obs_shape))
     else:
         obs_shape = obs.shape[-1:]
-        if "Conv_0" in params.get("params", params):
+        if _nets.has_conv(params):
             raise ValueError("greedy_actions needs obs_shape for a network with a convolution")
     net = q_network(cfg, _n_actions_of(params), tuple(obs_shape))
     return jnp.argmax(net.apply(params, obs), axis=-1).astype(jnp.int32)
@@ -401,27 +408,30 @@ def make_train(
     return train
 
 
-def estimate_bytes(cfg: DQNConfig, obs_shape: tuple[int, ...], n_actions: int, n_runs: int) -> int:
+def estimate_bytes(
+    cfg: DQNConfig, obs_shape: tuple[int, ...], n_actions: int, n_runs: int, *, calibration: int = 0
+) -> int:
     """Bytes XLA needs to train ``n_runs`` runs at once (one compiled batch), within about 2x.
 
     The replay buffer dominates: ``buffer_size * (2 * obs + 3)`` float32 per run. Beside it each
     run holds its parameters about six times over (online, target, Adam's two moments, the
     gradient and the update), a batch's activations (forward passes of the online and target
-    networks and the backward pass) and the scheme's calibration buffer (two float32 of at most
-    ``K`` per run: :func:`asrn.jax.scheme.init`; this estimate assumes ``K <= 10**5``).
+    networks and the backward pass) and the scheme's calibration buffer and its sort
+    (``calibration``: the scheme's ``K``, 0 without one).
     """
     if not isinstance(cfg, DQNConfig):
         raise ValueError(f"cfg must be a DQNConfig, got {type(cfg).__name__}")
     shape = tuple(int(d) for d in obs_shape)
     check_int("n_actions", n_actions, minimum=1)
     check_int("n_runs", n_runs, minimum=1)
+    check_int("calibration", calibration, minimum=0)
     obs = math.prod(shape)
     net = q_network(cfg, n_actions, shape)
     n_params = ravel_pytree(net.init(jax.random.key(0), jnp.zeros((obs,), jnp.float32)))[0].size
     widths = _nets.activation_widths(net.torso, cfg.hidden, shape, n_actions)
     buffer = cfg.buffer_size * (2 * obs + 3)
     activations = 4 * cfg.batch_size * (2 * obs + widths)  # the sampled rows; two forward passes, a backward
-    per_run = buffer + 6 * n_params + activations + 2 * 10**5 // 8 + cfg.train_freq * 8
+    per_run = buffer + 6 * n_params + activations + 4 * calibration + cfg.train_freq * 8
     return int(4 * per_run * n_runs)
 
 

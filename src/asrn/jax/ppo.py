@@ -92,6 +92,9 @@ class PPOConfig:
     net_width: int = 64
     net_depth: int = 2
     """The MLPs' hidden layers (``net_depth`` of ``net_width`` units; not used by the convolution)."""
+    net_arch: tuple[int, ...] | None = None
+    """The hidden widths, layer by layer, as SB3's ``net_arch`` (e.g. ``(120, 84)``); ``None``:
+    ``net_depth`` layers of ``net_width``."""
     activation: str = "tanh"
     """The MLPs' activation: ``"tanh"`` (SB3's) or ``"relu"`` (gymnax-blines')."""
     torso: str = "auto"
@@ -115,6 +118,8 @@ class PPOConfig:
             check_choice(name, getattr(self, name), SCHEDULES)
         check_choice("activation", self.activation, ACTIVATIONS)
         check_choice("torso", self.torso, TORSOS)
+        if self.net_arch is not None:
+            object.__setattr__(self, "net_arch", _nets.check_net_arch(self.net_arch))
         for name in ("normalize_advantage", "normalize"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
@@ -134,6 +139,8 @@ class PPOConfig:
 
     @property
     def hidden(self) -> tuple[int, ...]:
+        if self.net_arch is not None:
+            return self.net_arch
         return (self.net_width,) * self.net_depth
 
     @property
@@ -269,12 +276,11 @@ def greedy_actions(
     :attr:`TrainOutput.obs_stats`) the raw observations are normalised by them first.
     """
     obs = jnp.asarray(obs, jnp.float32)
-    inner = params["params"] if "params" in params else params
     if obs_shape is not None:
         obs = _nets.flat_rows(obs, tuple(obs_shape))
     else:
         obs_shape = obs.shape[-1:]
-        if "Conv_0" in inner:
+        if _nets.has_conv(params):
             raise ValueError("greedy_actions needs obs_shape for a network with a convolution")
     if obs_stats is not None:
         obs = normalize_obs(obs_stats, obs)
@@ -332,10 +338,10 @@ def make_train(
     As :func:`asrn.jax.dqn.make_train`: any gymnax-interface env with discrete actions,
     ``scheme`` a static ``SchemeParams`` or ``None`` (plain PPO), the condition the ``noise``
     argument, one value per seed (``None`` allowed without a scheme), ``keys`` typed
-    ``jax.random`` keys; ``compiler_options`` go to :func:`jax.jit`. Under ``vmap`` the orthogonal
-    init is a batched QR, which jaxlib's CPU kernel runs on its intra-op thread pool: on a 2-core
-    machine train one run per call with ``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false``
-    (:class:`asrn.jax.experiment._JaxProgram`).
+    ``jax.random`` keys; ``compiler_options`` go to :func:`jax.jit`. The seeds' initial parameters
+    are drawn one seed after another (``lax.map``), so that the orthogonal init's QR is never
+    jaxlib's batched CPU kernel (which can deadlock a 2-thread pool); a batch of seeds and one run
+    per call (:class:`asrn.jax.experiment._JaxProgram`) both work.
     """
     if not isinstance(cfg, PPOConfig):
         raise ValueError(f"cfg must be a PPOConfig, got {type(cfg).__name__}")
@@ -440,16 +446,19 @@ def make_train(
 
         return jax.lax.scan(epoch, carry, jax.random.split(k_perm, cfg.n_epochs))[0]
 
-    def train_one(key: jax.Array, noise: Any) -> TrainOutput:
+    def init_params(key: jax.Array) -> jax.Array:
+        k_init = jax.random.split(seeding.split_streams(key).agent, 3)[0]
+        return ravel_pytree(net.init(k_init, jnp.zeros((obs_dim,), jnp.float32)))[0]
+
+    def train_one(key: jax.Array, noise: Any, params: jax.Array) -> TrainOutput:
         k_env, k_agent, k_noise = seeding.split_streams(key)
-        k_init, k_act, k_perm = jax.random.split(k_agent, 3)
+        _, k_act, k_perm = jax.random.split(k_agent, 3)
         k_reset, k_env = jax.random.split(k_env)
         obs, env_state = reset(k_reset)
         norm = None
         if cfg.normalize:  # VecNormalize's reset: the first observations enter the statistics
             norm = Normalizer(update_stats(init_stats((obs_dim,)), obs), init_stats(()), jnp.zeros((n_envs,)))
             obs = normalize_obs(norm.obs, obs)
-        params, _ = ravel_pytree(net.init(k_init, jnp.zeros((obs_dim,), jnp.float32)))
         carry = _Carry(
             params=params,
             opt_state=tx.init(params),
@@ -510,7 +519,13 @@ def make_train(
             obs_stats=None if carry.norm is None else carry.norm.obs,
         )
 
-    batched = jax.jit(jax.vmap(train_one), compiler_options=compiler_options)
+    def train_all(keys: jax.Array, noise: Any) -> TrainOutput:
+        # The initial parameters one seed after another (lax.map), not vmapped: the orthogonal
+        # init's QR then runs unbatched, never jaxlib's batched CPU QR, which splits a batch over
+        # the intra-op thread pool and can wait forever for it on a 2-core machine.
+        return jax.vmap(train_one)(keys, noise, jax.lax.map(init_params, keys))
+
+    batched = jax.jit(train_all, compiler_options=compiler_options)
 
     def train(keys: jax.Array, noise: Any = None) -> TrainOutput:
         n_seeds = _nets.check_keys(keys)
@@ -522,26 +537,31 @@ def make_train(
     return train
 
 
-def estimate_bytes(cfg: PPOConfig, obs_shape: tuple[int, ...], n_actions: int, n_runs: int) -> int:
+def estimate_bytes(
+    cfg: PPOConfig, obs_shape: tuple[int, ...], n_actions: int, n_runs: int, *, calibration: int = 0
+) -> int:
     """Bytes XLA needs to train ``n_runs`` runs at once (one compiled batch), within about 2x.
 
-    The rollout dominates: ``n_envs * n_steps`` transitions of the observation and six floats
-    (action, log-probability, value, reward, bootstrap, done), with the advantages and returns and
-    the flat copy the minibatches are drawn from. Beside it each run holds its parameters about
-    five times over (the parameters, Adam's two moments, the gradient, the update) and a
-    minibatch's activations (forward and backward).
+    Per run: the rollout (``n_envs * n_steps`` transitions of the observation and six floats:
+    action, log-probability, value, reward, bootstrap, done) with its flat copy for the minibatches,
+    the advantages and returns; the parameters about five times over (the parameters, Adam's two
+    moments, the gradient, the update); a minibatch's activations (forward and backward); the
+    scheme's calibration buffer and its sort (``calibration``: the scheme's ``K``, 0 without one).
     """
     if not isinstance(cfg, PPOConfig):
         raise ValueError(f"cfg must be a PPOConfig, got {type(cfg).__name__}")
     shape = tuple(int(d) for d in obs_shape)
     check_int("n_actions", n_actions, minimum=1)
     check_int("n_runs", n_runs, minimum=1)
+    check_int("calibration", calibration, minimum=0)
     obs = math.prod(shape)
     net = actor_critic(cfg, n_actions, shape)
     n_params = ravel_pytree(net.init(jax.random.key(0), jnp.zeros((obs,), jnp.float32)))[0].size
-    widths = 2 * _nets.activation_widths(net.torso, cfg.hidden, shape, n_actions)
-    rollout = cfg.rollout_size * (2 * (obs + 8) + 2 * widths)
-    per_run = rollout + 5 * n_params + 3 * cfg.batch_size * (obs + widths)
+    widths = _nets.activation_widths(net.torso, cfg.hidden, shape, n_actions) + 1  # the value head
+    if net.torso == "mlp":
+        widths += sum(cfg.hidden)  # separate policy and value networks
+    rollout = cfg.rollout_size * (2 * obs + 14)
+    per_run = rollout + 5 * n_params + 3 * cfg.batch_size * (obs + widths) + 4 * calibration
     return int(4 * per_run * n_runs)
 
 
