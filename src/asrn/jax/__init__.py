@@ -8,8 +8,12 @@ a condition (SPEC section 10). The modules:
 - :mod:`asrn.jax.scheme`: the scheme of :mod:`asrn.scheme` (SPEC section 1) as immutable state and
   pure functions, with the conditions (none, asrn, uniform-matched, uniform) as data;
 - :mod:`asrn.jax.envs`: the deep broken-armed bandit with gymnax's interface (SPEC section 4);
-- :mod:`asrn.jax.dqn` and :mod:`asrn.jax.ppo`: the agents, a whole training run per call, and
-  :mod:`asrn.jax.experiment`: the consultant and the dose-response study on them.
+- :mod:`asrn.jax.dqn` and :mod:`asrn.jax.ppo`: the agents, a whole training run per call;
+- :mod:`asrn.jax.runner`: a resumable runner of batches of runs (chunks of seeds times
+  conditions, written atomically, with the digests of their settings and code).
+
+The engine imports nothing of the experiments built on it (:mod:`asrn.experiments.consultant_jax`,
+:mod:`asrn.experiments.dose_response`, the suite).
 
 Needs the ``jax`` extra (``pip install 'asrn[jax]'``); ``import asrn`` never imports it.
 """

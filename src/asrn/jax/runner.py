@@ -39,10 +39,11 @@ and before XLA allocates, and refused with the estimate and the largest size tha
 are never padded (:func:`layout`: the last one holds the seeds that are left). :func:`run` is
 the loop: every chunk not on disk is computed and written, with a progress bar.
 
-The caller holds the output folder's lock (:func:`asrn._io.locked_dir`) while it prepares and
-writes. Folders of format ``asrn-jax-chunks`` version 1 (the JAX consultant's chunks before this
-runner, with a code digest per chunk and none in the manifest) are read as they are
-(:meth:`ChunkStore.open`), never resumed or written.
+Refusals raise :class:`UsageError` (the package's error for input a command refuses: one line
+and exit status 2 at the command line). The caller holds the output folder's lock
+(:func:`asrn._io.locked_dir`) while it prepares and writes. Folders of format ``asrn-jax-chunks``
+version 1 (the JAX consultant's chunks before this runner, with a code digest per chunk and none
+in the manifest) are read as they are (:meth:`ChunkStore.open`), never resumed or written.
 """
 
 from __future__ import annotations
@@ -750,6 +751,7 @@ __all__ = [
     "Chunk",
     "ChunkStore",
     "Done",
+    "UsageError",
     "canonical_json",
     "check_batch",
     "check_outputs",
