@@ -474,7 +474,7 @@ def _fmt(e: dict[str, Any], digits: int) -> str:
 
 
 def _p(p: float) -> str:
-    return f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
+    return f"{p:.2g}" if p < 0.01 else f"{p:.3f}"
 
 
 def table(summary: dict[str, Any]) -> list[dict[str, str]]:
@@ -541,8 +541,8 @@ def report_sections(owner: OutputDir, figures: list[Path]) -> list:
         n = len(summary["comparisons"])
         family = (
             f"The family of {n} paired comparisons, each on the agents' good shares: {summary['comparisons_method']}. "
-            f"The Holm column is the permutation test's p-value adjusted by Holm's step-down method across these "
-            f"{n} comparisons; a verdict is higher or lower where it is below {ALPHA}."
+            f"The Holm column is the permutation p-value adjusted by Holm's step-down method across these {n} "
+            f"comparisons."
         )
         sections.append(Section(title=f"{STUDY}: paired comparisons", text=family, table=comparison_table(summary)))
     if summary.get("calibration_scan"):
