@@ -46,8 +46,11 @@ def calibration_for(
 
     Args:
         total_timesteps: environment steps of the run (what ``learn`` is given).
-        batch_size, learning_starts, train_freq, gradient_steps, n_envs: the learner's own settings
-            (``train_freq`` in steps; ``gradient_steps`` per training call).
+        batch_size: the learner's ``batch_size``: the samples of one gradient step.
+        learning_starts: the learner's ``learning_starts``: steps before the first gradient step.
+        train_freq: the learner's ``train_freq``, in steps.
+        gradient_steps: the learner's ``gradient_steps``: gradient steps per training call.
+        n_envs: the environments stepped together (a training call every ``train_freq`` steps of all of them).
         fraction: the share of the run's learned transitions that calibrate (default a tenth).
         n_bins: the scheme's bins: K is at least this.
 
