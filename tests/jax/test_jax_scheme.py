@@ -434,11 +434,12 @@ def test_bad_conditions_are_refused(args, message):
 
 
 def test_noise_params_values_and_stacking():
-    assert js.noise_params("none") == (0, 0, 0)
-    assert js.noise_params("asrn", 0.5) == (0.5, 0, 0)
-    assert js.noise_params("uniform-matched", 2.0, sigma_matched=0.25) == (0, 0.5, 0)
-    assert js.noise_params("uniform") == (0, 0, np.float32(0.1))
+    # (asrn_scale, uniform_sigma, always_sigma, inverted, marked_only)
+    assert js.noise_params("none") == (0, 0, 0, 0, 0)
+    assert js.noise_params("asrn", 0.5) == (0.5, 0, 0, 0, 0)
+    assert js.noise_params("uniform-matched", 2.0, sigma_matched=0.25) == (0, 0.5, 0, 0, 0)
+    assert js.noise_params("uniform") == (0, 0, np.float32(0.1), 0, 0)
     stacked = js.stack_noise_params([js.noise_params("none"), js.noise_params("asrn", 4.0)])
-    assert all(leaf.dtype == np.float32 and leaf.shape == (2,) for leaf in stacked)
+    assert len(stacked) == 5 and all(leaf.dtype == np.float32 and leaf.shape == (2,) for leaf in stacked)
     with pytest.raises(ValueError, match="at least one"):
         js.stack_noise_params([])
