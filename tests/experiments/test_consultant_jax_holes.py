@@ -335,6 +335,23 @@ def test_without_the_jax_extra_the_command_says_so_in_one_line(tmp_path):
     assert not out.exists()
 
 
+def test_without_the_jax_extra_the_sweep_entry_names_it():
+    code = (
+        "import sys\n"
+        "for m in ('jax', 'flax', 'optax'):\n"
+        "    sys.modules[m] = None\n"
+        "from asrn.experiments.registry import get_experiment\n"
+        "try:\n"
+        "    get_experiment('consultant-jax')\n"
+        "except ValueError as err:\n"
+        "    print(err)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.fspath(REPO / "src")}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr
+    assert "consultant-jax" in res.stdout and "pip install 'asrn[jax]'" in res.stdout
+
+
 # --------------------------------------------------------------------------------------------
 # Numbers that depend on the chunk
 # --------------------------------------------------------------------------------------------

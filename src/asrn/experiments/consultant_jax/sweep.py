@@ -2,9 +2,11 @@
 per unit, for grids over any setting (:mod:`asrn.sweep`). A worker process compiles once per
 distinct setting and reuses the program for every unit of it.
 
-Its seeds are those the JAX engine takes, ``[0, 2**32)``: a sweep with ``seeding = "common"``
-refuses others when it is read (``--dry-run`` included); with ``"independent"`` a unit's key
-seed is drawn from its :class:`numpy.random.SeedSequence` into that range.
+Importing it without the ``jax`` extra raises :class:`ModuleNotFoundError` naming it (the
+registry says which extra to install). Its seeds are those the JAX engine takes, ``[0, 2**32)``:
+a sweep with ``seeding = "common"`` refuses others when it is read (``--dry-run`` included); with
+``"independent"`` a unit's key seed is drawn from its :class:`numpy.random.SeedSequence` into
+that range.
 """
 
 from __future__ import annotations
@@ -96,7 +98,13 @@ def run_consultant_jax_unit(
 
 
 def _register() -> None:
+    from asrn.experiments.consultant_jax.engine import require_jax
     from asrn.experiments.registry import Experiment, register_experiment
+
+    try:
+        require_jax("the sweep entry consultant-jax")
+    except UsageError as err:  # the registry names the missing extra of an entry that cannot import
+        raise ModuleNotFoundError(str(err)) from None
 
     register_experiment(
         Experiment(
