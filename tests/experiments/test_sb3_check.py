@@ -296,3 +296,43 @@ def test_the_unpaired_difference_of_constant_runs_is_exact():
     assert (d["value"], d["low"], d["high"]) == (20.0, 20.0, 20.0)
     agree = sc.cross_check(_rows([500.0] * 10), _rows([500.0] * 10))[0]
     assert agree["verdict"] == "agree" and agree["p_jax_better"]["value"] == 0.5
+
+
+@pytest.mark.parametrize("algo", ["dqn", "ppo"])
+def test_the_evaluation_is_sb3s_own_evaluate_policy(algo, monkeypatch):
+    """Seeded episodes: evaluate() gives what SB3's evaluate_policy gives on an env reset with the
+    same seed; PPO here with VecNormalize (as Acrobot's), evaluated through a frozen copy of its
+    statistics, which the raw observations would not reproduce."""
+    import copy
+
+    import gymnasium as gym
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    settings = sc.settings
+    if algo == "ppo":
+        monkeypatch.setattr(sc, "settings", lambda *a, **k: {**settings(*a, **k), "normalize": True})
+    model, s = sc.build_model("CartPole-v1", algo, 0, smoke=True)
+    model.learn(int(s["steps"]))
+    norm = model.get_vec_normalize_env()
+    assert (norm is not None) == (algo == "ppo")
+    before = None if norm is None else (norm.obs_rms.mean.copy(), norm.obs_rms.count)
+    seeds = sc.eval_seeds(0, 4)
+    ours = sc.evaluate(model, "CartPole-v1", seeds)
+
+    def sb3_returns(normalised: bool) -> list[float]:
+        out = []
+        for seed in seeds:
+            venv = DummyVecEnv([lambda: Monitor(gym.make("CartPole-v1"))])
+            if normalised:
+                venv = VecNormalize(venv, training=False, norm_reward=False)
+                venv.obs_rms = copy.deepcopy(norm.obs_rms)
+            venv.seed(seed)
+            out.append(evaluate_policy(model, venv, n_eval_episodes=1, deterministic=True)[0])
+        return out
+
+    assert ours.tolist() == sb3_returns(norm is not None)
+    if norm is not None:
+        assert sb3_returns(False) != ours.tolist()  # the normalisation matters to this policy
+        assert np.array_equal(norm.obs_rms.mean, before[0]) and norm.obs_rms.count == before[1]  # frozen
