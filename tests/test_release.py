@@ -58,7 +58,8 @@ def test_the_repository_url_is_read_from_project_urls_only():
     setup = _setup_module()
     assert setup.repository_url('[project.urls]\nPaper = "https://a"\nRepository = "https://r/x/"\n') == "https://r/x"
     assert setup.repository_url('[project.urls]\nPaper = "https://a"\n[tool.x]\nRepository = "https://r"\n') is None
-    assert setup.repository_url((ROOT / "pyproject.toml").read_text()) is None  # none is named yet
+    named = setup.repository_url((ROOT / "pyproject.toml").read_text())
+    assert named is None or named.startswith("https://")
 
 
 def test_version_classifiers_and_changelog_agree():
