@@ -165,3 +165,16 @@ def test_the_rows_hold_what_the_report_reads(tmp_path, tiny):
         assert math.isfinite(r["final_return"]) and math.isfinite(r["normalized"])
     for name in ("runs.csv", "summary.json", "summary.md", "report.html", "figures/forest-dqn.png"):
         assert (tmp_path / "r" / name).is_file()
+
+
+def test_every_task_builds_its_agents_at_whole_blocks():
+    pytest.importorskip("jax")
+    from asrn.experiments.suite.engine import agent_config
+
+    for t in tasks.TASKS.values():
+        for algo in tasks.ALGOS:
+            cfg = agent_config(t, algo)
+            unit = cfg.train_freq if algo == "dqn" else cfg.n_envs * cfg.n_steps
+            assert cfg.steps % unit == 0 and 0 <= cfg.steps - t.budget[algo] < unit
+            smoke = agent_config(t, algo, smoke=True)
+            assert smoke.steps < cfg.steps

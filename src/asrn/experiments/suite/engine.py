@@ -69,10 +69,23 @@ def agent_config(task: Task, algo: str, smoke: bool = False, curve_points: int =
     wanted: dict[str, Any] = {**dict(task.hyper[algo]), "steps": int(task.budget[algo]), "curve_points": curve_points}
     if smoke:
         wanted.update(_smoke(algo, wanted, cls))
+    wanted["steps"] = whole_budget(algo, wanted, cls)
     missing = sorted(k for k in wanted if k not in names)
     if missing:
         raise ValueError(f"task {task.id} ({algo}): {cls.__name__} has no field for {', '.join(missing)}")
     return cls(**wanted)
+
+
+def whole_budget(algo: str, wanted: dict[str, Any], cls: type) -> int:
+    """The budget rounded up to whole blocks (DQN: ``train_freq`` steps; PPO: a rollout of
+    ``n_envs * n_steps``), as SB3 ends a run with the block under way when it reaches its budget."""
+    defaults = {f.name: f.default for f in dataclasses.fields(cls)}
+    if algo == "dqn":
+        unit = int(wanted.get("train_freq", defaults["train_freq"]))
+    else:
+        unit = int(wanted.get("n_envs", defaults.get("n_envs", 1))) * int(wanted.get("n_steps", defaults["n_steps"]))
+    steps = int(wanted["steps"])
+    return -(-steps // unit) * unit
 
 
 def _smoke(algo: str, wanted: dict[str, Any], cls: type) -> dict[str, Any]:
