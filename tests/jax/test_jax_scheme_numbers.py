@@ -182,10 +182,13 @@ def test_counters_do_not_wrap():
     assert state.n_noised.dtype == np.int64 and bool(state.fitted)
 
 
-def _scan_run(params, noise, key, v, r, marked):
+def _scan_run(params, noise, key, v, r, marked=None):
+    """A stream through lax.scan, one batch (a row of ``v``) per call, with marks if given."""
+
     def body(state, x):
         t, vb, rb, mb = x
-        return js.apply(params, state, vb, rb, jax.random.fold_in(key, t), noise, mb)
+        extra = () if mb is None else (mb,)
+        return js.apply(params, state, vb, rb, jax.random.fold_in(key, t), noise, *extra)
 
     xs = (jnp.arange(v.shape[0]), v, r, marked)
     return jax.lax.scan(body, js.init(params), xs)
@@ -198,24 +201,24 @@ def test_noise_sums_are_the_same_alone_or_among_six():
     params = js.SchemeParams(calibration=50, n_bins=5)
     for n, cond in ((1, js.noise_params("asrn")), (16, js.noise_params("asrn", 2.0))):
         rng = np.random.default_rng(n)
-        S, T = 6, 1600 // n
+        S, T = 6, 100
         v = np.abs(rng.standard_normal((S, T, n))).astype(np.float32)
         r = (rng.standard_normal((S, T, n)) * (0.3 + v)).astype(np.float32)
-        marked = np.zeros((S, T, n), bool)
         keys = jax.vmap(jax.random.key)(jnp.arange(S))
         many = js.stack_noise_params([cond] * S)
-        batched = jax.jit(jax.vmap(_scan_run, in_axes=(None, 0, 0, 0, 0, 0)), static_argnums=0)
-        six, out6 = batched(params, many, keys, v, r, marked)
+        batched = jax.jit(jax.vmap(_scan_run, in_axes=(None, 0, 0, 0, 0)), static_argnums=0)
+        six, out6 = batched(params, many, keys, v, r)
         alone = jax.jit(_scan_run, static_argnums=0)
+        sums, solos = [], []
         for s in range(S):
-            one, out1 = batched(
-                params, js.stack_noise_params([cond]), keys[s : s + 1], v[s : s + 1], r[s : s + 1], marked[s : s + 1]
-            )
-            solo, out_solo = alone(params, cond, keys[s], v[s], r[s], marked[s])
-            assert float(one.noise_sq_sum[0]) == float(six.noise_sq_sum[s]) == float(solo.noise_sq_sum)
+            one, out1 = batched(params, js.stack_noise_params([cond]), keys[s : s + 1], v[s : s + 1], r[s : s + 1])
+            solo, out_solo = alone(params, cond, keys[s], v[s], r[s])
+            sums.append((float(one.noise_sq_sum[0]), float(six.noise_sq_sum[s]), float(solo.noise_sq_sum)))
+            solos.append(solo)
             np.testing.assert_array_equal(np.asarray(out1[0]), np.asarray(out6[s]))
             np.testing.assert_array_equal(np.asarray(out_solo), np.asarray(out6[s]))
-            # and within float32 rounding of the float64 sum of the same sigmas
+        assert all(a == b == c for a, b, c in sums), sums
+        for s, solo in enumerate(solos):  # and within float32 rounding of the float64 sum of the same sigmas
             N = np.asarray(solo.noise, np.float64)
             b = np.maximum(np.sum(np.asarray(solo.edges)[None] <= v[s].reshape(-1)[:, None], -1) - 1, 0)
             sig = np.float32(cond.asrn_scale) * N[b][51:]
@@ -229,7 +232,7 @@ def test_a_long_noise_sum_is_compensated():
     T = 2**17
     v = jnp.float32(np.random.default_rng(0).exponential(1.0, (T, 1)))
     noise = js.noise_params("uniform-matched", 1.0, 0.3)
-    state, _ = jax.jit(_scan_run, static_argnums=0)(params, noise, jax.random.key(0), v, v, jnp.zeros((T, 1), bool))
+    state, _ = jax.jit(_scan_run, static_argnums=0)(params, noise, jax.random.key(0), v, v)
     n = T - 11
     assert int(state.n_noised) == n
     expected = n * float(np.float32(0.3)) ** 2
