@@ -46,6 +46,18 @@ def test_bad_input_is_refused_in_one_line_before_anything_is_written(tmp_path, c
     assert not out.exists()
 
 
+def test_a_foreign_file_at_a_chunk_path_is_refused_before_anything_runs(tmp_path, tiny, capsys):
+    from asrn.experiments.suite.run import check
+
+    chunk = tmp_path / "s" / "runs" / "DeepBandit-asrn" / "dqn" / "chunks" / "asrn-0000.json"
+    chunk.parent.mkdir(parents=True)
+    chunk.write_text("{}")
+    from asrn._io import UsageError
+
+    with pytest.raises(UsageError, match="asrn-0000.json"):
+        check(tmp_path / "s", tiny, force=True)
+
+
 def test_list_prints_the_table(capsys):
     assert main(["suite", "--list"]) == 0
     text = capsys.readouterr().out
@@ -148,8 +160,9 @@ def test_a_resume_under_other_training_code_is_refused(tmp_path, tiny, monkeypat
     from asrn.experiments.suite import run
 
     _run(tmp_path / "s", tiny)
-    monkeypatch.setattr(run, "code_digest", lambda modules=run.CODE_MODULES: "0" * 64)
-    with pytest.raises(UsageError, match="other training code"):
+    real = run.code_files()
+    monkeypatch.setattr(run, "code_files", lambda: {**real, "asrn.jax.dqn": "0" * 64})
+    with pytest.raises(UsageError, match=r"other code \(asrn.jax.dqn changed since\)"):
         _run(tmp_path / "s", tiny)
     again = _run(tmp_path / "s", tiny, force=True)
     assert again.computed == 9
@@ -178,3 +191,15 @@ def test_every_task_builds_its_agents_at_whole_blocks():
             assert cfg.steps % unit == 0 and 0 <= cfg.steps - t.budget[algo] < unit
             smoke = agent_config(t, algo, smoke=True)
             assert smoke.steps < cfg.steps
+
+
+def test_a_rerun_rewrites_its_own_outputs_and_refuses_a_foreign_one(tmp_path, tiny, capsys):
+    out = tmp_path / "s"
+    argv = ["suite", "--smoke", "--tasks", "DeepBandit-asrn", "--algo", "dqn", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    first = (out / "runs.csv").read_bytes()
+    assert main(argv) == 0  # every chunk on disk: nothing computed, the same outputs
+    assert (out / "runs.csv").read_bytes() == first
+    (out / "summary.md").write_text("mine")
+    assert main(argv) == 2
+    assert "summary.md" in capsys.readouterr().err

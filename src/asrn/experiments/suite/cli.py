@@ -40,7 +40,12 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", type=int, default=30, metavar="N", help="seeds per (task, algo, condition)")
     p.add_argument("--seed-start", type=int, default=0, metavar="S", help="the first seed: seeds S .. S+N-1")
     p.add_argument("--chunk", type=int, default=10, metavar="C", help="seeds per compiled call and file")
-    p.add_argument("--out", metavar="DIR", help="output folder (an interrupted suite resumes from it)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder, where an interrupted suite resumes from "
+        "(default results/suite; --smoke: results-smoke/suite)",
+    )
     p.add_argument("--workers", type=int, default=1, help="worker processes for the chunks")
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="where chunks run")
     p.add_argument("--address", default=None, help="--backend ray: the cluster to join (default: a local one)")
@@ -74,8 +79,8 @@ def _list() -> int:
 def _main(args: argparse.Namespace) -> int:
     if args.list:
         return _list()
-    if not args.out:
-        raise UsageError("--out: name the folder to write into")
+    if args.out is None:
+        args.out = "results-smoke/suite" if args.smoke else "results/suite"
     import importlib.util
 
     missing = [m for m in ("jax", "flax", "optax", "gymnax") if importlib.util.find_spec(m) is None]
@@ -105,7 +110,12 @@ def _main(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise UsageError(str(err)) from None
     check_run_options(args.workers, args.backend, args.address)
-    outdir = OutputDir(args.out, force=args.force)
+    from asrn.experiments.suite.run import check
+
+    check(args.out, config, args.force)  # every refusal before DIR is created
+    # The suite's own outputs (runs.csv, the summary, the figures) are made from its chunks alone: a
+    # rerun rewrites them, as it resumes the chunks; a file asrn did not write there is refused.
+    outdir = OutputDir(args.out, force=True)
     with locked_dir(outdir.path, command="asrn suite"):  # one command at a time writes into DIR
         t0 = time.perf_counter()
         result = run_suite(outdir, config, args.force, not args.no_progress, args.workers, args.backend, args.address)

@@ -2,10 +2,15 @@
 
 Layout of ``--out DIR``::
 
-    DIR/random/<task>.json               R_random of a task (the uniformly random policy), with its key
-    DIR/runs/<task>/<algo>/manifest.json the settings and code digest of that task's runs
-    DIR/runs/<task>/<algo>/<variant>-<k>.json  one finished chunk: its runs' rows and curves
+    DIR/random/<task>.json                      R_random of a task (the uniformly random policy), with its key
+    DIR/runs/<task>/<algo>/manifest.json        the settings and code digests of that task's runs
+    DIR/runs/<task>/<algo>/chunks/<variant>-<k>.json, .npz   one finished chunk: rows, curves
     DIR/runs.csv, summary.json, summary.md, report.html, figures/
+
+Each (task, algorithm) folder is a study of :class:`asrn.jax.runner.ChunkStore`, with its rules:
+a folder of other settings or other training code is refused, naming what changed, before
+anything is computed or created (``--force`` starts it over); a file asrn did not write at a
+chunk's path is refused even then.
 
 A chunk is ``chunk`` consecutive seeds of one condition; it is computed by one call of the
 compiled program (:class:`asrn.experiments.suite.engine.Program`) and written atomically the
@@ -22,9 +27,7 @@ or through the sweep's backends (a process pool, Ray): the workers compute, the 
 
 from __future__ import annotations
 
-import hashlib
 import importlib.metadata as metadata
-import importlib.util
 import json
 import math
 import os
@@ -120,15 +123,11 @@ class SuiteConfig:
 # --------------------------------------------------------------------------------------------
 
 
-def code_digest(modules: Sequence[str] = CODE_MODULES) -> str:
-    """SHA-256 of the sources of ``modules`` (names and bytes, in order)."""
-    h = hashlib.sha256()
-    for name in modules:
-        spec = importlib.util.find_spec(name)
-        if spec is None or not spec.origin:  # pragma: no cover - a broken install
-            raise RuntimeError(f"cannot find the source of {name}")
-        h.update(name.encode() + b"\0" + Path(spec.origin).read_bytes() + b"\0")
-    return h.hexdigest()
+def code_files() -> dict[str, str]:
+    """Each training module's SHA-256 (:func:`asrn.jax.runner.code_files` of :data:`CODE_MODULES`)."""
+    from asrn.jax import runner
+
+    return runner.code_files(CODE_MODULES)
 
 
 def _versions() -> dict[str, str | None]:
@@ -139,10 +138,6 @@ def _versions() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             out[dist] = None
     return out
-
-
-def _digest(data: Any) -> str:
-    return hashlib.sha256(json.dumps(data, sort_keys=True, allow_nan=True, default=str).encode()).hexdigest()
 
 
 def _plain(value: Any) -> Any:
@@ -193,7 +188,20 @@ class Chunk:
 
     @property
     def name(self) -> str:
-        return f"runs/{self.task}/{self.algo}/{self.variant}-{self.index:04d}.json"
+        """The chunk's name in its task's store."""
+        return f"{self.variant}-{self.index:04d}"
+
+    @property
+    def folder(self) -> str:
+        return folder(self.task, self.algo)
+
+    def expect(self) -> dict[str, Any]:
+        return {"variant": self.variant, "seeds": list(self.seeds)}
+
+
+def folder(task: str, algo: str) -> str:
+    """The folder of one task's runs under one algorithm."""
+    return f"runs/{task}/{algo}"
 
 
 def plan(config: SuiteConfig) -> list[tuple[table.Task, str, list[list[Chunk]]]]:
@@ -217,46 +225,6 @@ def plan(config: SuiteConfig) -> list[tuple[table.Task, str, list[list[Chunk]]]]
     return out
 
 
-def _read_chunk(outdir: OutputDir, chunk: Chunk, digest: str, code: str) -> dict[str, Any] | None:
-    path = outdir.path / chunk.name
-    if not path.is_file():
-        return None
-    if not outdir.owned(chunk.name):
-        raise UsageError(f"{os.fspath(path)!r} was not written by asrn (or changed since); move it away and rerun")
-    record = read_json(path, "suite chunk")
-    ok = isinstance(record, dict) and record.get("digest") == digest and record.get("seeds") == list(chunk.seeds)
-    if not ok:
-        raise UsageError(f"{os.fspath(path)!r} holds other runs than this suite's; pass --force to start over")
-    if record.get("code_sha256") != code:
-        raise UsageError(
-            f"{os.fspath(path)!r} was computed by other code (training code digest "
-            f"{str(record.get('code_sha256'))[:12]}, now {code[:12]}); "
-            "pass --force to recompute every chunk with this code"
-        )
-    return record
-
-
-def _prepare(outdir: OutputDir, folder: str, spec: dict[str, Any], digest: str, code: str, force: bool) -> None:
-    name = f"{folder}/manifest.json"
-    path = outdir.path / name
-    if path.exists():
-        if not outdir.owned(name):
-            raise UsageError(f"{os.fspath(path)!r} was not written by asrn; move it away and rerun")
-        old = read_json(path, "suite manifest")
-        same = isinstance(old, dict) and old.get("digest") == digest and old.get("code_sha256") == code
-        if same:
-            return
-        if not force:
-            what = "other training code" if isinstance(old, dict) and old.get("digest") == digest else "other settings"
-            if isinstance(old, dict) and old.get("digest") != digest and isinstance(old.get("spec"), dict):
-                keys = sorted(k for k in spec if spec[k] != old["spec"].get(k))
-                what = "other settings (" + ", ".join(keys) + ")" if keys else what
-            raise UsageError(f"{os.fspath(outdir.path / folder)!r} holds runs with {what}; pass --force to start over")
-        for stale in sorted((outdir.path / folder).glob("*.json")):
-            outdir.remove(stale.relative_to(outdir.path).as_posix())
-    outdir.write_json(name, {"digest": digest, "code_sha256": code, "spec": spec})
-
-
 def matched_sigma(rows: Sequence[dict[str, Any]]) -> float:
     """uniform-matched's sigma: the RMS of ASRN's noise pooled over the asrn runs (float64 sums).
 
@@ -264,7 +232,7 @@ def matched_sigma(rows: Sequence[dict[str, Any]]) -> float:
     constant 1): uniform-matched is then the plain learner, as ASRN is."""
     if not rows:  # pragma: no cover - the plan runs asrn first
         raise ValueError("uniform-matched needs the asrn runs of the same task and algorithm")
-    var = math.fsum(float(r["asrn_noise_var_sum"]) for r in rows)
+    var = math.fsum(float(r["asrn_noise_var_sum"]) for r in rows)  # exact: the chunking cannot change it
     n = sum(int(r["asrn_noised"]) for r in rows)
     return math.sqrt(var / n) if n > 0 and var > 0 else 0.0
 
@@ -360,16 +328,11 @@ def _notice(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-def _random_value(outdir: OutputDir, config: SuiteConfig, task: table.Task) -> float:
+def _random_value(outdir: OutputDir, config: SuiteConfig, task: table.Task, code: str) -> float:
     from asrn.experiments.suite import engine
 
     name = f"random/{task.base}.json"
-    spec = {
-        "task": task.base,
-        "episodes": config.random_episodes,
-        "stream": engine.RANDOM_STREAM,
-        "code": code_digest(),
-    }
+    spec = {"task": task.base, "episodes": config.random_episodes, "stream": engine.RANDOM_STREAM, "code": code}
     path = outdir.path / name
     if path.is_file() and outdir.owned(name):
         old = read_json(path, "R_random record")
@@ -378,6 +341,31 @@ def _random_value(outdir: OutputDir, config: SuiteConfig, task: table.Task) -> f
     value = engine.random_return(task, config.random_episodes)
     outdir.write_json(name, {"spec": spec, "r_random": value, "definition": "mean return of a uniformly random policy"})
     return value
+
+
+def stores(out: str | os.PathLike[str], config: SuiteConfig) -> dict[tuple[str, str], Any]:
+    """The chunk store of every (task, algo) of the suite (constructing them reads nothing)."""
+    from asrn.jax.runner import ChunkStore
+
+    code = code_files()
+    return {
+        (task.id, algo): ChunkStore(out, folder(task.id, algo), job_spec(config, task, algo), code)
+        for task, algo, _ in plan(config)
+    }
+
+
+def check(out: str | os.PathLike[str], config: SuiteConfig, force: bool) -> None:
+    """Every refusal a suite into ``out`` can meet, made reading only (before ``out`` is created):
+    a study of other settings or code, a file asrn did not write at a chunk's path."""
+    from asrn.experiments.suite.write import OUTPUTS
+    from asrn.jax.runner import check_outputs
+
+    check_outputs(out, OUTPUTS, replace=True)
+    for (task, algo), store in stores(out, config).items():
+        store.check(force)
+        names = [c.name for _, a, phases in plan(config) if a == algo for p in phases for c in p if c.task == task]
+        if (Path(out) / store.folder).is_dir():
+            store.check_free(names)
 
 
 def run_suite(
@@ -389,33 +377,36 @@ def run_suite(
     backend: str = "local",
     address: str | None = None,
 ) -> SuiteResult:
-    """Run (or resume) the suite into ``outdir``; returns every row in the plan's order."""
-    import os as _os
+    """Run (or resume) the suite into ``outdir``; returns every row in the plan's order. The caller
+    holds ``outdir``'s lock (:func:`asrn._io.locked_dir`)."""
+    from asrn.jax import runner
 
-    _os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
-    code = code_digest()
+    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
     jobs = plan(config)
-    specs = {}
-    for task, algo, _ in jobs:
-        spec = job_spec(config, task, algo)
-        specs[(task.id, algo)] = (spec, _digest(spec))
-    for task, algo, _ in jobs:  # every refusal before anything is computed
-        spec, digest = specs[(task.id, algo)]
-        _prepare(outdir, f"runs/{task.id}/{algo}", spec, digest, code, force)
+    check(outdir.path, config, force)  # every refusal before anything is prepared or computed
+    by_job = stores(outdir, config)
+    for task, algo, phases in jobs:
+        store = by_job[(task.id, algo)]
+        store.prepare(force)
+        store.check_free([c.name for p in phases for c in p])
+    code = runner.files_digest(code_files())
     total = sum(len(p) for _, _, phases in jobs for p in phases)
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=total, desc="asrn suite", unit="chunk", disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    bar = runner.progress_bar(total, progress, "asrn suite")
     rows: list[dict[str, Any]] = []
     curves: dict[tuple[str, str, str], list[np.ndarray]] = {}
     r_random: dict[str, float] = {}
     sigmas: dict[tuple[str, str], float] = {}
     seconds, computed, compiled = 0.0, 0, False
+
+    def keep(chunk: Chunk, got: dict[str, Any], into: list[dict[str, Any]]) -> None:
+        into.extend(got["rows"])
+        curves.setdefault((chunk.task, chunk.algo, chunk.variant), []).append(np.asarray(got["arrays"]["curves"]))
+
     try:
         for task, algo, phases in jobs:
-            _, digest = specs[(task.id, algo)]
+            store = by_job[(task.id, algo)]
             if task.base not in r_random:
-                r_random[task.base] = _random_value(outdir, config, table.TASKS[task.base])
+                r_random[task.base] = _random_value(outdir, config, table.TASKS[task.base], code)
             done_rows: list[dict[str, Any]] = []
             for phase in phases:
                 sigma = None
@@ -424,26 +415,23 @@ def run_suite(
                     sigmas[(task.id, algo)] = sigma
                 todo = []
                 for chunk in phase:
-                    record = _read_chunk(outdir, chunk, digest, code)
-                    if record is None:
+                    got = store.read(chunk.name, chunk.expect())
+                    if got is None:
                         todo.append(chunk)
                         continue
-                    done_rows.extend(record["rows"])
-                    curves.setdefault((task.id, algo, chunk.variant), []).append(np.asarray(record["curves"]))
-                    seconds += float(record.get("seconds", 0.0))
+                    keep(chunk, got, done_rows)
+                    seconds += float(got["meta"].get("seconds", 0.0))
                     bar.update(1)
                 if todo and not compiled:
-                    _notice(
+                    runner.notice(
                         "compiling a JAX program per task and algorithm (about 20-90 s each; reused for every chunk)"
                     )
                     compiled = True
                 for chunk, record in _compute(config, todo, sigma, r_random[task.base], workers, backend, address):
-                    record.update(
-                        digest=digest, code_sha256=code, task=chunk.task, algo=chunk.algo, variant=chunk.variant
-                    )
-                    outdir.write_json(chunk.name, record, allow_nan=True)
-                    done_rows.extend(record["rows"])
-                    curves.setdefault((task.id, algo, chunk.variant), []).append(np.asarray(record["curves"]))
+                    arrays = {"curves": np.asarray(record["curves"], dtype=np.float64)}
+                    meta = {**chunk.expect(), "seconds": float(record["seconds"]), "sigma": sigma}
+                    store.write(chunk.name, record["rows"], arrays, meta)
+                    keep(chunk, {"rows": record["rows"], "arrays": arrays}, done_rows)
                     seconds += float(record["seconds"])
                     computed += 1
                     bar.update(1)
@@ -458,15 +446,44 @@ def run_suite(
 def _compute(
     config: SuiteConfig, chunks: list[Chunk], sigma: float | None, r_random: float, workers: int, backend: str, address
 ) -> Iterator[tuple[Chunk, dict[str, Any]]]:
+    """``(chunk, record)`` for every chunk: in this process, or on the sweep's backends (a pool,
+    Ray), whose workers run the ``suite-chunk`` entry (:mod:`asrn.experiments.suite.sweep`) and
+    return each chunk's record; only this process writes."""
     if not chunks:
         return
     if workers == 1 and backend == "local":
         for chunk in chunks:
             yield chunk, compute_chunk(config, chunk, sigma, r_random)
         return
-    from asrn.experiments.suite import sweep as suite_sweep
+    from asrn.sweep import backends
+    from asrn.sweep.spec import Unit
 
-    yield from suite_sweep.compute_many(config, chunks, sigma, r_random, workers, backend, address)
+    units, by_uid = [], {}
+    for i, c in enumerate(chunks):
+        params = {
+            "task": c.task,
+            "algo": c.algo,
+            "variant": c.variant,
+            "index": c.index,
+            "seeds": ",".join(str(s) for s in c.seeds),
+            "sigma": float(sigma or 0.0),
+            "r_random": float(r_random),
+            "chunk": config.chunk,
+            "smoke": config.smoke,
+            "eval_episodes": config.eval_episodes,
+            "curve_points": config.curve_points,
+        }
+        uid = f"{c.task}-{c.algo}-{c.name}"
+        units.append(Unit(i, 0, c.seeds[0], uid, params, ()))
+        by_uid[uid] = c
+    if backend == "ray":
+        stream = backends.ray("suite-chunk", units, workers, address)
+    else:
+        stream = backends.local("suite-chunk", units, workers)
+    for unit, record in stream:
+        if record.get("status") != "ok":
+            raise RuntimeError(f"suite chunk {unit.uid} failed: {record.get('error')}")
+        yield by_uid[unit.uid], json.loads(record["result"]["record"])
 
 
 __all__ = [
@@ -476,7 +493,10 @@ __all__ = [
     "SuiteConfig",
     "SuiteResult",
     "chunk_noise",
-    "code_digest",
+    "check",
+    "code_files",
+    "folder",
+    "stores",
     "compute_chunk",
     "job_spec",
     "matched_sigma",

@@ -10,7 +10,6 @@ its compiled programs for the next units of the same task.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,41 +55,6 @@ def run_suite_chunk(params: SuiteChunkParams, seed: Any = 0) -> dict[str, Any]:
     return {"record": json.dumps(record, allow_nan=True)}
 
 
-def compute_many(
-    config: Any, chunks: list[Any], sigma: float | None, r_random: float, workers: int, backend: str, address: Any
-) -> Iterator[tuple[Any, dict[str, Any]]]:
-    """``(chunk, record)`` for every chunk, as the backend's workers finish them."""
-    from asrn.sweep import backends
-    from asrn.sweep.spec import Unit
-
-    units, by_uid = [], {}
-    for i, c in enumerate(chunks):
-        params = SuiteChunkParams(
-            task=c.task,
-            algo=c.algo,
-            variant=c.variant,
-            index=c.index,
-            seeds=",".join(str(s) for s in c.seeds),
-            sigma=float(sigma or 0.0),
-            r_random=float(r_random),
-            chunk=config.chunk,
-            smoke=config.smoke,
-            eval_episodes=config.eval_episodes,
-            curve_points=config.curve_points,
-        )
-        uid = f"{c.task}-{c.algo}-{c.variant}-{c.index}"
-        units.append(Unit(i, 0, c.seeds[0], uid, params.__dict__.copy(), ()))
-        by_uid[uid] = c
-    if backend == "ray":
-        stream = backends.ray("suite-chunk", units, workers, address)
-    else:
-        stream = backends.local("suite-chunk", units, workers)
-    for unit, record in stream:
-        if record.get("status") != "ok":
-            raise RuntimeError(f"suite chunk {unit.uid} failed: {record.get('error')}")
-        yield by_uid[unit.uid], json.loads(record["result"]["record"])
-
-
 register_experiment(
     Experiment(
         "suite-chunk",
@@ -100,4 +64,4 @@ register_experiment(
     )
 )
 
-__all__ = ["SuiteChunkParams", "compute_many", "run_suite_chunk"]
+__all__ = ["SuiteChunkParams", "run_suite_chunk"]

@@ -8,6 +8,20 @@ from typing import Any
 from asrn._io import OutputDir
 from asrn.experiments.suite import plot, report
 
+OUTPUTS = (
+    "runs.csv",
+    "summary.json",
+    "summary.md",
+    "report.html",
+    "figures/forest-dqn.png",
+    "figures/forest-ppo.png",
+    "figures/curves-dqn.png",
+    "figures/curves-ppo.png",
+    "figures/aggregate-iqm.png",
+    "figures/profiles.png",
+)
+"""Every file :func:`write_outputs` may write (checked before a suite runs)."""
+
 
 def write_outputs(outdir: OutputDir, config: Any, result: Any, wall_seconds: float) -> list[str]:
     """Write every output of a finished suite; returns the names written."""
@@ -40,4 +54,4 @@ def write_outputs(outdir: OutputDir, config: Any, result: Any, wall_seconds: flo
     return names
 
 
-__all__ = ["write_outputs"]
+__all__ = ["OUTPUTS", "write_outputs"]
