@@ -1,7 +1,7 @@
-"""The ``rebooted`` study: the follow-up's remedies for the boring-areas trap in long games (SPEC section 9).
+"""The ``rebooted`` study: the follow-up's remedies for the boring-areas trap in long games, and their controls.
 
 Noulawe Tchamanbe and Melatagia Yonta (2021) report that ASRN with a frozen fit fails in long games
-and propose to *reboot* it. Their setting, as SPEC section 9 reads their program: two arms, left
+and propose to *reboot* it. Their setting, as read from their program: two arms, left
 ``Normal(0, 0.5^2)`` (boring) and right ``Normal(1, 7^2)`` (interesting); the tabular learner with
 alpha 0.1, gamma 0.9, Q initialised to the true values ``mu / (1 - gamma)`` = (0, 10), self
 bootstrap; epsilon decayed by 0.999 before each choice while above its floor; the scheme with 5
@@ -167,7 +167,7 @@ def condition(
     n_bins: int = N_BINS,
     learner: TabularConfig = LEARNER,
 ) -> Condition:
-    """The condition ``name`` for a game of ``pulls`` pulls (SPEC section 9).
+    """The condition ``name`` for a game of ``pulls`` pulls.
 
     ``period`` (default ``pulls // 5``) and ``calibration`` (default ``period // 10`` for the
     rebooted conditions, ``pulls // 10`` for ``asrn`` and ``asrn-floor``, :func:`early_calibration`
