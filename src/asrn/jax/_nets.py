@@ -320,7 +320,9 @@ class Logs(NamedTuple):
     return_count: jax.Array
     """i32[points]."""
     episode_return: jax.Array
-    """f32: the return of the episode under way."""
+    """f32: the return of the episode under way (one per env with several)."""
+    return_total: jax.Array
+    """f32: sum of the returns of every episode that ended, in the order they ended."""
 
 
 def init_logs(points: int, envs: int | None = None) -> Logs:
@@ -331,6 +333,7 @@ def init_logs(points: int, envs: int | None = None) -> Logs:
         return_sum=jnp.zeros((points,), jnp.float32),
         return_count=jnp.zeros((points,), jnp.int32),
         episode_return=jnp.zeros(() if envs is None else (envs,), jnp.float32),
+        return_total=jnp.zeros((), jnp.float32),
     )
 
 
@@ -343,8 +346,10 @@ def log_episode(logs: Logs, k: jax.Array, reward: jax.Array, done: jax.Array) ->
     """Add a step's rewards (one env, or one per env) to the episodes under way; the episodes that
     ended (``done``) go to stretch ``k``."""
     ret = logs.episode_return + reward
+    ended = jnp.sum(jnp.where(done, ret, 0.0))
     return logs._replace(
-        return_sum=logs.return_sum.at[k].add(jnp.sum(jnp.where(done, ret, 0.0))),
+        return_sum=logs.return_sum.at[k].add(ended),
+        return_total=logs.return_total + ended,
         return_count=logs.return_count.at[k].add(jnp.sum(done.astype(jnp.int32))),
         episode_return=jnp.where(done, 0.0, ret),
     )
@@ -382,9 +387,32 @@ def log_actions(logs: ActionLogs, actions: jax.Array, noise: jax.Array, mask: ja
     )
 
 
-def mean_return(logs: Logs) -> jax.Array:
-    """The mean return of every training episode that ended in the run (nan: none ended)."""
-    return mean_or_nan(jnp.sum(logs.return_sum), jnp.sum(logs.return_count))
+def finish(out: Any, bandit: bool) -> Any:
+    """A ``TrainOutput`` of sums (the training program's) with its means: ``episode_returns``,
+    ``td_boring``, ``td_interesting`` and ``mean_episode_return`` held sums, ``episode_counts``
+    and ``td_count`` their counts.
+
+    The divisions run in a program of their own (:func:`finish_fn`): inside the training program
+    XLA may turn a division into a multiplication by a reciprocal differently for different numbers
+    of runs, one ulp apart; here every mean is the correctly rounded quotient of sums that do not
+    depend on the batch.
+    """
+    counts = out.episode_counts
+    td_boring = mean_or_nan(out.td_boring, out.td_count[..., 0, :])
+    td_interesting = mean_or_nan(out.td_interesting, out.td_count[..., 1, :])
+    if not bandit:
+        td_boring, td_interesting = jnp.full_like(td_boring, jnp.nan), jnp.full_like(td_interesting, jnp.nan)
+    return out._replace(
+        episode_returns=mean_or_nan(out.episode_returns, counts),
+        td_boring=td_boring,
+        td_interesting=td_interesting,
+        mean_episode_return=mean_or_nan(out.mean_episode_return, jnp.sum(counts, axis=-1)),
+    )
+
+
+def finish_fn(bandit: bool) -> Callable[[Any], Any]:
+    """:func:`finish` jitted (elementwise: one compile per shape)."""
+    return jax.jit(lambda out: finish(out, bandit))
 
 
 def mean_or_nan(total: jax.Array, count: jax.Array) -> jax.Array:

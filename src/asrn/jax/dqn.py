@@ -163,6 +163,8 @@ class TrainOutput(NamedTuple):
     """i32[N, 2, curve_points]: learned transitions with action 0 / action 1 per stretch."""
     n_updates: jax.Array
     """i32[N]: gradient steps made."""
+    episode_counts: jax.Array
+    """i32[N, curve_points]: training episodes that ended in each stretch."""
     mean_episode_return: jax.Array
     """f32[N]: the mean return of every training episode that ended in the run (the area under the
     learning curve of ``episode_returns``, weighted by episodes; nan: none ended)."""
@@ -380,31 +382,30 @@ def make_train(
 
         carry, _ = jax.lax.scan(block, carry, jnp.arange(n_blocks))
         logs = carry.logs
-        td = _nets.mean_or_nan(logs.td_sum, logs.td_count)
-        if not bandit:
-            td = jnp.full_like(td, jnp.nan)
-        return TrainOutput(
+        return TrainOutput(  # sums where the means go: _nets.finish divides them
             params=unravel(carry.params),
             scheme=carry.scheme,
-            episode_returns=_nets.mean_or_nan(logs.return_sum, logs.return_count),
-            td_boring=td[0],
-            td_interesting=td[1],
+            episode_returns=logs.return_sum,
+            td_boring=logs.td_sum[0],
+            td_interesting=logs.td_sum[1],
             td_count=logs.td_count,
             n_updates=jnp.asarray(cfg.n_updates, jnp.int32),
-            mean_episode_return=_nets.mean_return(logs),
+            episode_counts=logs.return_count,
+            mean_episode_return=logs.return_total,
             noise_sq_by_action=carry.actions.noise_sq,
             learned_by_action=carry.actions.learned,
         )
 
+    means = _nets.finish_fn(bandit)
     batched = jax.jit(jax.vmap(train_one), compiler_options=compiler_options)
 
     def train(keys: jax.Array, noise: Any = None) -> TrainOutput:
         n = _nets.check_keys(keys)
         noise = _nets.noise_or_none(noise, n, sch is not None)
         _nets.check_noise(noise, n)
-        return batched(keys, noise)
+        return means(batched(keys, noise))
 
-    train.jitted = batched  # type: ignore[attr-defined]
+    train.jitted = batched  # type: ignore[attr-defined]  # the training program (sums, before the means)
     return train
 
 
