@@ -17,10 +17,11 @@ steps)``, from just under ``X`` to 0 at the run's end, as SB3 sets them once per
 ``normalize=True`` is SB3's ``VecNormalize`` (the zoo's ``normalize: true``) inside the run: the
 observations by a running mean and variance (every observation the envs return, reset ones
 included, ``(obs - mean) / sqrt(var + 1e-8)`` clipped to +-10), the rewards divided by the
-standard deviation of a running discounted return (``ret = gamma * ret + r``, set to 0 at the end
-of an episode; ``r / sqrt(var_ret + 1e-8)`` clipped to +-10); both statistics start from SB3's
-``RunningMeanStd`` (mean 0, variance 1, count 1e-4) and are returned
-(:attr:`TrainOutput.obs_stats`) so that an evaluation uses them frozen.
+standard deviation of a running discounted return (``ret = gamma * ret + r`` with PPO's
+``gamma``, as SB3 zoo passes it to VecNormalize; set to 0 at the end of an episode;
+``r / sqrt(var_ret + 1e-8)`` clipped to +-10); both statistics start from SB3's ``RunningMeanStd``
+(mean 0, variance 1, count 1e-4); the observations' are returned (:attr:`TrainOutput.obs_stats`)
+so that an evaluation uses them frozen.
 
 ASRN (SPEC 5) bins ``v = |delta_t|``, the one-step TD error GAE uses for the transition, computed
 with the raw reward under the critic that scored the rollout, ``r_t + gamma (1 - done_t) V(s_{t+1})
