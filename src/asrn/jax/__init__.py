@@ -8,7 +8,11 @@ a condition (SPEC section 10). The modules:
 - :mod:`asrn.jax.scheme`: the scheme of :mod:`asrn.scheme` (SPEC section 1) as immutable state and
   pure functions, with the conditions (none, asrn, uniform-matched, uniform) as data;
 - :mod:`asrn.jax.envs`: the deep broken-armed bandit with gymnax's interface (SPEC section 4);
-- :mod:`asrn.jax.dqn` and :mod:`asrn.jax.ppo`: the agents, a whole training run per call;
+- :mod:`asrn.jax.wrappers`: reward wrappers for any gymnax-interface environment (bsuite's noise
+  and scale);
+- :mod:`asrn.jax.dqn` and :mod:`asrn.jax.ppo`: the agents, a whole training run per call, on any
+  gymnax-interface environment with discrete actions;
+- :mod:`asrn.jax.evaluate`: the return of the trained policies (and of a random one);
 - :mod:`asrn.jax.runner`: a resumable runner of batches of runs (chunks of seeds times
   conditions, written atomically, with the digests of their settings and code).
 
