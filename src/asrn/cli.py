@@ -1,14 +1,20 @@
 """The ``asrn`` command line. Each subcommand lives beside the code it runs and registers itself
 here through a ``register(subparsers)`` function; its handler returns the exit status.
 
-Bad input ends with a one-line message and exit status 2, never a traceback.
+Bad input ends with a one-line message and exit status 2, never a traceback. Bad input is what
+asrn refuses itself: a :class:`asrn._io.UsageError`, or a ``ValueError`` raised by a ``raise`` in
+asrn's own code (every check of a setting, a spec or a file raises one, naming what it refuses).
+A ``ValueError`` raised anywhere else during a run (numpy, a library, an operation in asrn's code
+that was not a check) is a crash: its traceback is printed and the exit status is 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import linecache
 import sys
+from pathlib import Path
 
 from asrn import __version__
 from asrn._io import UsageError, clean_terminal, os_error_message, settling_outputs
@@ -76,6 +82,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def is_refusal(err: BaseException) -> bool:
+    """Whether ``err`` was raised by a ``raise`` statement in asrn's own code: a refusal whose
+    message was written for the user, not an error a library (or an operation) raised inside a run."""
+    tb = err.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    path = Path(tb.tb_frame.f_code.co_filename)
+    try:
+        path.resolve().relative_to(_PACKAGE)
+    except (ValueError, OSError):
+        return False
+    return linecache.getline(str(path), tb.tb_lineno).lstrip().startswith("raise")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -85,7 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with settling_outputs():  # every claimed path that holds no file leaves the written list
             return int(args.func(args) or 0)
-    except (UsageError, ValueError) as err:
+    except UsageError as err:
+        print(clean_terminal(f"asrn {args.command}: error: {err}"), file=sys.stderr)
+        return 2
+    except ValueError as err:
+        if not is_refusal(err):
+            raise  # a crash, not bad input: the traceback, exit status 1
         print(clean_terminal(f"asrn {args.command}: error: {err}"), file=sys.stderr)
         return 2
     except OSError as err:  # a full disk, a read-only folder: one line, never a traceback

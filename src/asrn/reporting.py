@@ -63,11 +63,20 @@ class Section:
 def format_estimate(estimate: Estimate, digits: int = 3) -> str:
     """``value [low, high]`` with ``digits`` decimals, e.g. ``0.805 [0.780, 0.829]``.
 
-    A NaN value (an empty group, say) is written ``n/a``.
+    A NaN value (an empty group, say) is written ``n/a``; magnitudes of a million and more in
+    scientific notation (``1.000e+308``, not 309 digits).
     """
     if not math.isfinite(estimate.value):
         return "n/a"
-    return f"{estimate.value:.{digits}f} [{estimate.low:.{digits}f}, {estimate.high:.{digits}f}]"
+
+    def one(x: float) -> str:
+        return f"{x:.{digits}e}" if math.isfinite(x) and abs(x) >= LARGE else f"{x:.{digits}f}"
+
+    return f"{one(estimate.value)} [{one(estimate.low)}, {one(estimate.high)}]"
+
+
+LARGE = 1e6
+"""From this magnitude on :func:`format_estimate` writes numbers in scientific notation."""
 
 
 def write_report(out_dir: Path, title: str, sections: list[Section]) -> tuple[Path, Path]:

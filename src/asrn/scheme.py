@@ -403,11 +403,50 @@ class ASRN:
         if np.any(v_arr < 0):
             raise ValueError("v (update magnitudes) must be >= 0")
         out = r_arr.copy()
-        i = 0
-        while i < len(r_arr):
-            i = self._process_segment(v_arr, r_arr, out, i)
-        _finite_noised(out)
+        snapshot = self._snapshot()
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                i = 0
+                while i < len(r_arr):
+                    i = self._process_segment(v_arr, r_arr, out, i)
+            _finite_noised(out)
+        except BaseException:
+            self._restore(snapshot)  # a call that raises leaves the scheme as it found it
+            raise
         return float(out[0]) if scalar else out
+
+    def _snapshot(self) -> tuple[Any, ...]:
+        """What a call may change, cheaply: the buffers only grow at their end within a call (a
+        refit replaces them by new lists), so their lengths restore them."""
+        return (
+            self.seen,
+            self._since_fit,
+            self._start,
+            self._fit,
+            self.noised,
+            self.noise_var_sum,
+            self._v,
+            len(self._v),
+            self._r,
+            len(self._r),
+            self.rng.bit_generator.state,
+        )
+
+    def _restore(self, snapshot: tuple[Any, ...]) -> None:
+        (
+            self.seen,
+            self._since_fit,
+            self._start,
+            self._fit,
+            self.noised,
+            self.noise_var_sum,
+            self._v,
+            n_v,
+            self._r,
+            n_r,
+            self.rng.bit_generator.state,
+        ) = snapshot
+        del self._v[n_v:], self._r[n_r:]
 
     def frozen_noise(self, v: Any) -> np.ndarray:
         """The noise ``N_b z`` (``z`` standard normal) of a batch of update magnitudes, for a fitted,
@@ -437,7 +476,14 @@ class ASRN:
         r = np.asarray(r, dtype=np.float64)
         if r.shape != np.shape(v):
             raise ValueError(f"v and r must have one shape, got {np.shape(v)} and {r.shape}")
-        return check_finite_array("noised rewards", r + self.frozen_noise(v))
+        snapshot = self._snapshot()
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                out = r + self.frozen_noise(v)
+            return check_finite_array("noised rewards", out)
+        except BaseException:
+            self._restore(snapshot)
+            raise
 
     def _count_noised(self, scale: np.ndarray) -> None:
         self.seen += scale.size
@@ -484,9 +530,8 @@ class ASRN:
 
     def _refit(self) -> None:
         cfg = self.config
-        if cfg.refit == "window":
-            del self._v[: -cfg.window_size]
-            del self._r[: -cfg.window_size]
+        if cfg.refit == "window":  # new lists, not in place: see _snapshot
+            self._v, self._r = self._v[-cfg.window_size :], self._r[-cfg.window_size :]
         self._fit = cfg.fit(np.array(self._v), np.array(self._r))
         self._since_fit = 0
         if cfg.refit != "window":
@@ -603,20 +648,50 @@ class ASRNBatch:
 
     def __call__(self, v: np.ndarray, r: np.ndarray) -> np.ndarray:
         """One step: ``v`` and ``r`` of shape ``(n,)``; returns the rewards to learn from."""
-        cfg = self.config
         v = check_finite_array("v (update magnitudes)", v)
         r = check_finite_array("r (rewards)", r)
         if v.shape != (self.n,) or r.shape != (self.n,):
             raise ValueError(f"v and r must have shape ({self.n},), got {v.shape} and {r.shape}")
         if np.any(v < 0):
             raise ValueError("v (update magnitudes) must be >= 0")
+        # A step that raises (noised rewards beyond the float range, a fit that overflows) leaves
+        # the batch as it found it: its counters, generator and the buffer row it may overwrite.
+        row = self._count % self._v.shape[0]
+        snapshot = (
+            self.seen,
+            self._start,
+            self.fitted,
+            self._count,
+            self._since_fit,
+            self.rng.bit_generator.state,
+            self._v[row].copy(),
+            self._r[row].copy(),
+        )
+        try:
+            return self._step(v, r)
+        except BaseException:
+            (
+                self.seen,
+                self._start,
+                self.fitted,
+                self._count,
+                self._since_fit,
+                self.rng.bit_generator.state,
+                self._v[row],
+                self._r[row],
+            ) = snapshot
+            raise
+
+    def _step(self, v: np.ndarray, r: np.ndarray) -> np.ndarray:
+        cfg = self.config
         t = self.seen - self._start
         self.seen += 1
         if cfg.refit == "periodic" and t == cfg.period:
             self._start, t, self.fitted = self.seen - 1, 0, None  # the procedure starts over
         if self.fitted is not None:
             scale = noise_std(v, self.fitted)
-            out = _finite_noised(r + scale * self.rng.standard_normal(self.n))
+            with np.errstate(over="ignore", invalid="ignore"):
+                out = _finite_noised(r + scale * self.rng.standard_normal(self.n))
             if cfg.refit == "window":
                 self._record(v, r)
                 self._since_fit += 1
@@ -647,7 +722,7 @@ class ASRNBatch:
         self._since_fit = 0
         if cfg.refit != "window":
             self._count = 0
-        _warn_if_no_noise(cfg, self.fitted.N, self.fitted.S, stacklevel=4)
+        _warn_if_no_noise(cfg, self.fitted.N, self.fitted.S, stacklevel=5)  # __call__ -> _step -> _refit
 
 
 class NoNoiseWarning(UserWarning):

@@ -34,6 +34,7 @@ did: ``greedy``, and ``prefers_right`` for arm 1), the currently best arm (``bes
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -176,11 +177,13 @@ def run_tabular(
     seed: int | np.random.SeedSequence = 0,
     asrn: ASRNConfig | None = None,
     record: tuple[str, ...] = ("reward", "prefers_right", "loss"),
+    on_pull: Callable[[int], None] | None = None,
 ) -> TabularRun:
     """Run ``n_agents`` independent tabular agents for ``n_pulls`` pulls each.
 
     ``asrn=None`` runs plain Q-learning; otherwise every agent owns an ASRN instance with the
-    given config (calibrated on its own first ``calibration`` pulls).
+    given config (calibrated on its own first ``calibration`` pulls). ``on_pull(t)``, when
+    given, is called after each pull with the pulls done so far (a progress bar's hook).
     """
     n_agents = check_int("n_agents", n_agents, minimum=1)
     n_pulls = check_int("n_pulls", n_pulls, minimum=1)
@@ -220,6 +223,8 @@ def run_tabular(
                 out[name][t] = value
         if out["loss"] is not None:
             out["loss"][t] = np.abs(step)
+        if on_pull is not None:
+            on_pull(t + 1)
     check_finite_outcome("run_tabular", q, out["loss"], asrn=asrn is not None)
     return TabularRun(q_final=q, **out)
 

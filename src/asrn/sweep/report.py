@@ -115,11 +115,39 @@ def summarise(
 def _number_estimates(x: np.ndarray, n_resamples: int, seed: int) -> dict[str, Estimate]:
     if x.size == 0:
         return {"mean": NAN_ESTIMATE, "median": NAN_ESTIMATE, "iqm": NAN_ESTIMATE}
-    return {
-        "mean": bootstrap_ci(x, np.mean, n_resamples=n_resamples, seed=seed),
-        "median": median_ci(x, n_resamples=n_resamples, seed=seed),
-        "iqm": iqm_ci(x, n_resamples=n_resamples, seed=seed),
+    # Values near the float range's end (1e308): their sums and differences would overflow. Every
+    # statistic here scales with the values, so they are computed on the values divided by a power
+    # of two (exact) and multiplied back; other values are used as they are.
+    k = _scale_exponent(x)
+    xs = np.ldexp(x, -k)
+    estimates = {
+        "mean": bootstrap_ci(xs, np.mean, n_resamples=n_resamples, seed=seed),
+        "median": median_ci(xs, n_resamples=n_resamples, seed=seed),
+        "iqm": iqm_ci(xs, n_resamples=n_resamples, seed=seed),
     }
+    if k == 0:
+        return estimates
+    return {
+        name: Estimate(*(float(np.ldexp(v, k)) for v in (e.value, e.low, e.high)), e.method)
+        for name, e in estimates.items()
+    }
+
+
+def _scale_exponent(x: np.ndarray) -> int:
+    """0, or for values of magnitude 2**960 (1e289) and more the power of two that brings them below 1."""
+    top = float(np.max(np.abs(x)))
+    return int(np.frexp(top)[1]) if top >= 2.0**960 else 0
+
+
+def _axis_scale(*arrays: np.ndarray) -> tuple[float, str]:
+    """A power of ten to plot values of magnitude 1e15 and more by (matplotlib's axes overflow near
+    1e308), and the label's note: ``(1.0, "")`` for every other figure."""
+    finite = np.concatenate([np.ravel(a)[np.isfinite(np.ravel(a))] for a in arrays])
+    top = float(np.max(np.abs(finite))) if finite.size else 0.0
+    if top < 1e15:
+        return 1.0, ""
+    exponent = int(math.floor(math.log10(top)))
+    return 10.0**exponent, f" (x 1e{exponent})"
 
 
 # --------------------------------------------------------------------------------------------
@@ -165,6 +193,10 @@ def plot_line(summary: MetricSummary, key: str, path: Path, owner: OutputDir | N
     y = np.array([e.value for e in est])
     lo = np.array([e.low for e in est])
     hi = np.array([e.high for e in est])
+    unit, note = _axis_scale(y, lo, hi)
+    y, lo, hi = y / unit, lo / unit, hi / unit
+    x_unit, x_note = _axis_scale(np.array(xs)) if numeric else (1.0, "")
+    xs = [x / x_unit for x in xs]
     fig, ax = plt.subplots(figsize=(6, 3.6))
     if numeric:
         ax.plot(xs, y, marker="o", color="C0", label=summary.main)
@@ -174,8 +206,8 @@ def plot_line(summary: MetricSummary, key: str, path: Path, owner: OutputDir | N
         ax.errorbar(xs, y, yerr=err, fmt="o", color="C0", capsize=5, label=f"{summary.main}, 95% interval")
         ax.set_xticks(xs, labels)
         ax.set_xlim(-0.5, len(xs) - 0.5)
-    ax.set_xlabel(key)
-    ax.set_ylabel(summary.label)
+    ax.set_xlabel(key + x_note)
+    ax.set_ylabel(summary.label + note)
     ax.set_title(summary.name)
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
@@ -197,10 +229,12 @@ def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path, owner: Out
         grid[row_vals.index(cs.values[rows_key]), col_vals.index(cs.values[cols_key])] = cs.estimates[
             summary.main
         ].value
+    unit, note = _axis_scale(grid)
+    grid = grid / unit
     fig, ax = plt.subplots(figsize=(6.4, 5.2))
     limits = {"vmin": 0.0, "vmax": 1.0} if summary.kind == "fraction" else {}
     image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", interpolation="nearest", **limits)
-    fig.colorbar(image, ax=ax, label=f"{summary.main} of {summary.label}")
+    fig.colorbar(image, ax=ax, label=f"{summary.main} of {summary.label}{note}")
     _, rlabels, _ = _axis_labels(row_vals)
     _, clabels, _ = _axis_labels(col_vals)
     every_r = max(1, len(row_vals) // 10)

@@ -12,6 +12,10 @@ from asrn.experiments.studies.config import STUDIES
 
 ALL_STUDIES = (*STUDIES, "rebooted")
 """Every study ``asrn study all`` runs: the three of SPEC section 6 and the rebooted one (section 9)."""
+AGENTS = 1000
+"""Agents per run when ``--agents`` is not given."""
+SMOKE_AGENTS = 50
+"""Agents per run of ``--smoke`` when ``--agents`` is not given (an ``--agents`` given is kept)."""
 
 
 def register(subparsers) -> None:
@@ -38,7 +42,9 @@ def register(subparsers) -> None:
         metavar="DIR",
         help="output folder (default: results/studies; results-smoke/studies with --smoke)",
     )
-    p.add_argument("--agents", default="1000", metavar="N", help="agents per run (default 1000)")
+    p.add_argument(
+        "--agents", default=None, metavar="N", help=f"agents per run (default {AGENTS}; --smoke: {SMOKE_AGENTS})"
+    )
     p.add_argument(
         "--pulls",
         default=None,
@@ -56,17 +62,19 @@ def register(subparsers) -> None:
 
 
 def _options(args: argparse.Namespace) -> tuple[int, int]:
+    # Not given: the default of the run asked for, --smoke's or the full one's.
+    raw = args.agents if args.agents is not None else str(SMOKE_AGENTS if args.smoke else AGENTS)
     try:
-        agents = int(args.agents)
+        agents = int(raw)
     except ValueError:
-        raise UsageError(f"--agents must be an integer >= 1, got {args.agents!r}") from None
+        raise UsageError(f"--agents must be an integer >= 1, got {raw!r}") from None
     if agents < 1:
         raise UsageError(f"--agents must be an integer >= 1, got {agents}")
     try:
         seed = check_seed(int(args.seed))
     except ValueError:
         raise UsageError(f"--seed must be an integer in [0, 2**63), got {args.seed!r}") from None
-    return (50 if args.smoke and args.agents == "1000" else agents), seed
+    return agents, seed
 
 
 def _pulls(args: argparse.Namespace) -> int:
