@@ -187,3 +187,56 @@ def test_bad_call_refused(tiny_train):
         dqn.make_train(TINY, env, params, scheme="asrn")
     with pytest.raises(ValueError, match="one value per seed"):
         tiny_train(seeding.seed_keys(np.array([0, 1])), conditions("asrn"))
+
+
+def test_allocation_controls_place_the_noise_by_action():
+    """oracle-boring with the boring action marked puts every bit of its noise on that action and
+    none on the interesting one; with no action marked it noises nothing; inverted noises both."""
+    env, params = bandit()
+    marked = dqn.DQNConfig(**{**TINY.to_dict(), "marked_action": envs.BORING})
+    train = make_train(marked, env, params, scheme.SchemeParams(calibration=K))
+    noise = scheme.stack_noise_params(
+        [scheme.noise_params("oracle-boring", 1.0, 2.0), scheme.noise_params("inverted"), scheme.noise_params("asrn")]
+    )
+    out = jax.device_get(train(seeding.seed_keys(np.array([4, 4, 4])), noise))
+    oracle, inverted, asrn_run = (np.asarray(out.noise_sq_by_action[i]) for i in range(3))
+    assert oracle[envs.BORING] > 0 and oracle[envs.INTERESTING] == 0
+    assert (inverted > 0).all() and (asrn_run > 0).all()
+    assert not np.array_equal(inverted, asrn_run)
+    unmarked = make_train(TINY, env, params, scheme.SchemeParams(calibration=K))
+    out = jax.device_get(
+        unmarked(
+            seeding.seed_keys(np.array([4])), scheme.stack_noise_params([scheme.noise_params("oracle-boring", 1, 2)])
+        )
+    )
+    assert float(np.asarray(out.noise_sq_by_action).sum()) == 0.0
+
+
+def test_mse_loss_is_another_learner():
+    env, params = bandit()
+    keys, noise = seeding.seed_keys(np.array([2])), conditions("none")
+    huber = jax.device_get(make_train(TINY, env, params, None)(keys, noise))
+    mse = jax.device_get(make_train(dqn.DQNConfig(**{**TINY.to_dict(), "loss": "mse"}), env, params, None)(keys, noise))
+    # the same actions until the first gradient step, other parameters after
+    np.testing.assert_array_equal(huber.td_count[:, :, 0], mse.td_count[:, :, 0])
+    assert not np.allclose(jax.tree_util.tree_leaves(huber.params)[-1], jax.tree_util.tree_leaves(mse.params)[-1])
+    assert all(np.isfinite(leaf).all() for leaf in jax.tree_util.tree_leaves(mse.params))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"loss": "l1"}, "loss must be one of"),
+        ({"marked_action": -2}, "marked_action"),
+        ({"marked_action": 0.5}, "marked_action"),
+    ],
+)
+def test_bad_loss_or_marked_action_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        dqn.DQNConfig(**kwargs)
+
+
+def test_marked_action_beyond_the_actions_refused():
+    env, params = bandit()
+    with pytest.raises(ValueError, match="marked_action must be < the environment's 2 actions"):
+        dqn.make_train(dqn.DQNConfig(**{**TINY.to_dict(), "marked_action": 2}), env, params, None)

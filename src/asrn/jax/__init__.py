@@ -2,12 +2,12 @@
 
 Everything here is a pure function of arrays and an explicit ``jax.random`` key, so a whole
 training run compiles under one ``jit`` and maps with ``vmap`` over seeds and over the numbers of
-a condition (SPEC section 10). The modules:
+a condition. The modules:
 
 - :mod:`asrn.jax.seeding`: one key per integer seed, split into the env, agent and noise streams;
-- :mod:`asrn.jax.scheme`: the scheme of :mod:`asrn.scheme` (SPEC section 1) as immutable state and
+- :mod:`asrn.jax.scheme`: the scheme of :mod:`asrn.scheme` as immutable state and
   pure functions, with the conditions (none, asrn, uniform-matched, uniform) as data;
-- :mod:`asrn.jax.envs`: the deep broken-armed bandit with gymnax's interface (SPEC section 4);
+- :mod:`asrn.jax.envs`: the deep broken-armed bandit with gymnax's interface;
 - :mod:`asrn.jax.wrappers`: reward wrappers for any gymnax-interface environment (bsuite's noise
   and scale);
 - :mod:`asrn.jax.dqn` and :mod:`asrn.jax.ppo`: the agents, a whole training run per call, on any

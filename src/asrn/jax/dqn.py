@@ -1,10 +1,10 @@
 """DQN with ASRN in JAX: a whole training run under one ``jit``, ``vmap``ped over seeds and conditions.
 
-The agent is Stable-Baselines3's DQN at the consultant's settings (:class:`DQNConfig`; SPEC 4):
-a replay buffer, epsilon-greedy exploration decaying linearly over ``exploration_fraction`` of the
-run, uniformly random actions before ``learning_starts``, one gradient step of Huber loss every
-``train_freq`` env steps once more than ``learning_starts`` steps were taken, Adam with the
-gradient clipped to norm ``max_grad_norm``, the target network copied every
+The agent is Stable-Baselines3's DQN at the consultant's settings (:class:`DQNConfig`): a replay
+buffer, epsilon-greedy exploration decaying linearly over ``exploration_fraction`` of the run,
+uniformly random actions before ``learning_starts``, one gradient step of Huber loss (or the
+squared error: ``loss``) every ``train_freq`` env steps once more than ``learning_starts`` steps
+were taken, Adam with the gradient clipped to norm ``max_grad_norm``, the target network copied every
 ``target_update_interval`` env steps. Time-limit truncations bootstrap from the episode's last
 observation, as SB3's buffer does (``handle_timeout_termination``).
 
@@ -13,7 +13,7 @@ network sees the observation's shape (an MLP, or for an image the MinAtar paper'
 :func:`asrn.jax._nets.resolve_torso`). The settings of SB3 zoo (``gradient_steps=-1``,
 ``learning_starts=0``, many gradient steps per block) are the config's fields.
 
-ASRN (SPEC 4) bins ``v = |y - Q(s, a)|``, ``y = r + gamma (1 - done) max_a' Q_target(s', a')``,
+ASRN bins ``v = |y - Q(s, a)|``, ``y = r + gamma (1 - done) max_a' Q_target(s', a')``,
 computed with the raw reward under the networks that make the update, and replaces ``r`` by
 ``r' ~ Normal(r, std^2)`` (:mod:`asrn.jax.scheme`; the condition, ``NoiseParams``, is data):
 
@@ -49,6 +49,7 @@ from asrn.jax import _nets, seeding
 from asrn.jax._nets import TORSOS
 
 NOISE_TIMINGS = ("replay", "store")
+LOSSES = ("huber", "mse")
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,12 @@ class DQNConfig:
     """When ASRN draws its noise: ``"replay"`` (each replayed sample) or ``"store"`` (each stored transition)."""
     curve_points: int = 50
     """Stretches of equal env steps over which the logs (TD losses, episode returns) are averaged."""
+    loss: str = "huber"
+    """The TD loss: ``"huber"`` (SB3's, torch's ``smooth_l1_loss`` with delta 1) or ``"mse"``
+    (the squared error, whose gradient grows with the target's noise)."""
+    marked_action: int = -1
+    """The action whose learned transitions a ``marked_only`` condition noises (``oracle-boring``:
+    the deep bandit's boring choice, action 0); -1: no action, such a condition noises nothing."""
 
     def __post_init__(self) -> None:
         for name in ("steps", "buffer_size", "batch_size", "train_freq", "target_update_interval"):
@@ -106,6 +113,8 @@ class DQNConfig:
         check_real("gamma", self.gamma, low=0.0, high=1.0)
         check_real("max_grad_norm", self.max_grad_norm, low=0.0, low_open=True)
         check_choice("noise_timing", self.noise_timing, NOISE_TIMINGS)
+        check_choice("loss", self.loss, LOSSES)
+        check_int("marked_action", self.marked_action, minimum=-1, strict=True)
         check_choice("torso", self.torso, TORSOS)
         if self.net_arch is not None:
             object.__setattr__(self, "net_arch", _nets.check_net_arch(self.net_arch))
@@ -257,6 +266,8 @@ def make_train(
         if not isinstance(scheme, sch.SchemeParams):
             raise ValueError(f"scheme must be an asrn.jax.scheme.SchemeParams or None, got {type(scheme).__name__}")
     n_act = _nets.n_actions(env, env_params)
+    if cfg.marked_action >= n_act:
+        raise ValueError(f"marked_action must be < the environment's {n_act} actions (or -1), got {cfg.marked_action}")
     shape = _nets.obs_shape(env, env_params)
     obs_dim = _nets.obs_size(env, env_params)
     net = q_network(cfg, n_act, shape)
@@ -293,7 +304,9 @@ def make_train(
                 q = q_taken(carry.params, carry.obs, action)
                 y = td_target(carry.target, st.reward, st.final_obs, terminal)
                 v = jnp.abs(y - q)[None]
-                state, r_used = sch.apply(scheme, state, v, st.reward[None], jax.random.fold_in(k_noise, t), noise)
+                marked = (action == cfg.marked_action)[None]
+                key = jax.random.fold_in(k_noise, t)
+                state, r_used = sch.apply(scheme, state, v, st.reward[None], key, noise, marked)
                 return state, r_used[0]
 
             scheme_state, reward = jax.lax.cond(
@@ -319,15 +332,17 @@ def make_train(
         q, pullback = jax.vjp(lambda flat: q_taken(flat, obs, action), carry.params)
         scheme_state, actions = carry.scheme, carry.actions
         if replay_noise:
-            scheme_state, r_used = sch.apply(
-                scheme, scheme_state, jnp.abs(y - q), reward, jax.random.fold_in(k_noise, u), noise
-            )
+            marked = action == cfg.marked_action
+            key = jax.random.fold_in(k_noise, u)
+            scheme_state, r_used = sch.apply(scheme, scheme_state, jnp.abs(y - q), reward, key, noise, marked)
             y = y + (r_used - reward)
             actions = _nets.log_actions(actions, action, r_used - reward)
         elif cfg.noise_timing == "replay":
             actions = _nets.log_actions(actions, action, jnp.zeros_like(reward))
-        # d/dq of mean(huber(q - y)), delta 1 (torch's smooth_l1_loss): clip(q - y, -1, 1) / batch.
-        (grads,) = pullback(jnp.clip(q - y, -1.0, 1.0) / batch)
+        # d/dq of mean(huber(q - y)), delta 1 (torch's smooth_l1_loss): clip(q - y, -1, 1) / batch;
+        # of mean((q - y)^2) (torch's mse_loss): 2 (q - y) / batch.
+        error = jnp.clip(q - y, -1.0, 1.0) if cfg.loss == "huber" else 2.0 * (q - y)
+        (grads,) = pullback(error / batch)
         updates, opt_state = tx.update(grads, carry.opt_state, carry.params)
         params = optax.apply_updates(carry.params, updates)
         logs = _nets.log_td(carry.logs, k_log, jnp.abs(y - q), action)
@@ -437,6 +452,7 @@ def estimate_bytes(
 
 
 __all__ = [
+    "LOSSES",
     "NOISE_TIMINGS",
     "TORSOS",
     "DQNConfig",

@@ -1,6 +1,6 @@
 """The deep broken-armed bandit in JAX, with gymnax's interface, so that ``vmap`` maps it over seeds.
 
-The same definition as :class:`asrn.envs.deep_bandit.DeepBanditEnv` (SPEC 4): every step shows a
+The same definition as :class:`asrn.envs.deep_bandit.DeepBanditEnv`: every step shows a
 fresh feature vector drawn uniformly from ``[-1, 1]^n_features`` that says nothing about the
 rewards; the boring choice pays ``Normal(mu_boring, sigma_boring^2)``, the interesting one
 ``Normal(mu_interesting, sigma_interesting^2)``; the episode is truncated after

@@ -9,7 +9,7 @@ gymnax-interface environment: full episodes, every seed at once, under one ``jit
 - :func:`evaluate_policy`: the same loop for any policy ``act(policy, obs, key) -> action``; it
   returns every episode's return.
 - :func:`random_return`: the mean return of the uniformly random policy (``R_random`` of a
-  normalised score, SPEC 11).
+  normalised score).
 
 How an episode runs (the random streams, so that a plain loop can reproduce it): episode ``e`` of a
 seed with key ``k`` uses ``k_e = fold_in(k, e)`` split into ``(k_reset, k_env, k_act)``; it starts

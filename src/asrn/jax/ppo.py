@@ -23,7 +23,7 @@ standard deviation of a running discounted return (``ret = gamma * ret + r`` wit
 (mean 0, variance 1, count 1e-4); the observations' are returned (:attr:`TrainOutput.obs_stats`)
 so that an evaluation uses them frozen.
 
-ASRN (SPEC 5) bins ``v = |delta_t|``, the one-step TD error GAE uses for the transition, computed
+ASRN bins ``v = |delta_t|``, the one-step TD error GAE uses for the transition, computed
 with the raw reward under the critic that scored the rollout, ``r_t + gamma (1 - done_t) V(s_{t+1})
 - V(s_t)`` (``r_t + gamma V(s_final) - V(s_t)`` at a truncation). Only the raw ``r_t`` is recorded
 and noised; the bootstrap term is added back unchanged, and the noised ``r'_t`` enters the returns
@@ -159,7 +159,7 @@ class PPOConfig:
         return self.n_rollouts * self.n_epochs * (self.rollout_size // self.batch_size)
 
     def learned_transitions(self) -> int:
-        """What ASRN's K counts over the run: rollout transitions from the second rollout on (SPEC 5)."""
+        """What ASRN's K counts over the run: rollout transitions from the second rollout on."""
         return self.steps - self.rollout_size
 
     def progress_remaining(self, rollout: jax.Array | int) -> jax.Array:

@@ -1,4 +1,4 @@
-"""ASRN as pure JAX: immutable state, pure functions, an explicit key (SPEC sections 1 and 10).
+"""ASRN as pure JAX: immutable state, pure functions, an explicit key.
 
 The same scheme as :class:`asrn.scheme.ASRN` (paper eqs. 1-4), written so that a whole training
 run, with its scheme, compiles under one ``jit`` and maps over seeds and conditions with ``vmap``:
@@ -14,13 +14,13 @@ run, with its scheme, compiles under one ``jit`` and maps over seeds and conditi
   ``asrn_scale * N_b + uniform_sigma`` in the apply phase, plus ``always_sigma`` on every reward,
   with ``N_b`` read in reverse bin order for ``inverted`` and only on the samples the caller marks
   for ``marked_only``; so none, asrn, uniform-matched, the paper's uniform, every dose ``c`` of
-  SPEC 10 and the allocation controls share one compiled program.
+  the dose-response study and the allocation controls share one compiled program.
 
 The fit (a sort of the ``K`` pairs) runs only in the call that reaches the boundary, also under
 ``vmap``: a plain ``lax.cond`` on a per-seed predicate would run the sort on every call there.
 Seeds in lockstep reach the boundary in the same call, so one sort per boundary serves them all.
 
-Numbers. Floats are float32 (SPEC 10). Edges are the recorded ``v`` themselves, so bins and
+Numbers. Floats are float32. Edges are the recorded ``v`` themselves, so bins and
 phases equal the float64 reference's on a float32 stream; ``S_b``, ``N_b`` and the noise RMS agree
 with it to float32 rounding over float32's whole normal range (``1.2e-38`` to ``3.4e38``): the
 statistics are computed on values scaled by a power of two where their squares would leave that
@@ -221,7 +221,7 @@ class _NoiseFields(NamedTuple):
     asrn_scale: Any
     """The factor on ASRN's ``N_b``: 1 for asrn, ``c`` for a dose ``c``."""
     uniform_sigma: Any
-    """One sigma for every apply-phase reward: the uniform-matched control (SPEC 7)."""
+    """One sigma for every apply-phase reward: the uniform-matched control."""
     always_sigma: Any
     """One sigma for every reward, the scheme's phases ignored: the paper's uniform baseline."""
     inverted: Any
@@ -233,7 +233,7 @@ class _NoiseFields(NamedTuple):
 
 
 class NoiseParams(_NoiseFields):
-    """A condition as numbers (SPEC 10): the noise std of a reward is
+    """A condition as numbers: the noise std of a reward is
     ``asrn_scale * N(v) + uniform_sigma`` in the apply phase, plus ``always_sigma`` on every
     reward from the first, where ``N(v)`` is ``N_b`` of the bin of ``v`` (``N_{B-1-b}`` if
     ``inverted``), and the std is 0 on samples the caller did not mark if ``marked_only``.
@@ -267,7 +267,7 @@ def _float32_value(name: str, value: float) -> np.float32:
 
 
 def noise_params(condition: str, amount: float = 1.0, sigma_matched: float = math.nan) -> NoiseParams:
-    """The numbers of a condition at a dose ``amount`` (SPEC 10).
+    """The numbers of a condition at a dose ``amount``.
 
     - ``none``: no noise;
     - ``asrn``: ASRN's ``N_b`` times ``amount``;
@@ -607,11 +607,11 @@ def apply(
 ) -> tuple[SchemeState, jax.Array]:
     """Pass a batch of rewards through the scheme, in order: ``(new state, r_used f32[n])``.
 
-    ``v`` holds the update magnitudes (paper eq. 1: ``|Q_new - Q_old|``, or the TD error of SPEC 4),
+    ``v`` holds the update magnitudes (paper eq. 1: ``|Q_new - Q_old|``, or a deep learner's TD error),
     ``r`` the raw rewards, both f32[n]; ``key`` is used whole for the batch's ``n`` draws. Each
     reward gets ``r' = r + sigma z`` with ``z`` standard normal and ``sigma`` the condition's std
     (:class:`NoiseParams`; ``asrn_scale * N_b`` is paper eq. 4). The phases are those of
-    :class:`asrn.scheme.ASRN` (SPEC 1): with wait ``W`` exactly ``W + K + 1`` rewards of the first
+    :class:`asrn.scheme.ASRN`: with wait ``W`` exactly ``W + K + 1`` rewards of the first
     cycle pass without ASRN's noise. ``marked`` (bool[n], optional) marks the samples a
     ``marked_only`` condition may noise (``oracle-boring``: the boring choice's transitions); without
     it none is marked; other conditions ignore it. Refused rewards: see the module's notes.
@@ -705,7 +705,7 @@ def rms(state: SchemeState) -> jax.Array:
 
 
 def pooled_rms(state: SchemeState) -> jax.Array:
-    """The RMS over every state of a batch (all leading axes): ``sqrt(sum sq / sum n)`` (SPEC 7)."""
+    """The RMS over every state of a batch (all leading axes): ``sqrt(sum sq / sum n)``."""
     n = jnp.sum(_noised_f32(state))
     top = jnp.max(state.sq_exp)
     total = jnp.sum(jnp.ldexp(state.sq_sum + state.sq_err, 2 * (state.sq_exp - top)))

@@ -1,4 +1,4 @@
-"""One ``jax.random`` key per seed, derived from the user's integer seed alone (SPEC section 10).
+"""One ``jax.random`` key per seed, derived from the user's integer seed alone.
 
 A seed's key does not depend on which other seeds run beside it, so seed ``s`` gives the same run
 alone or among 1000: the seed axis is an array axis, never a position in a shared random stream.
