@@ -35,7 +35,7 @@ COMMAND_MODULES = [
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """The help of every command: a description and an epilog of examples keep their line breaks,
     and an option that takes a value ends its help with its default, unless the help already says
-    what the default is (SPEC 8: defaults in the help)."""
+    what the default is."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""

@@ -24,7 +24,7 @@ LEFT, RIGHT = 0, 1
 class Fig2Parameters:
     """The numbers of fig 2 (reference program), as plain scalars: the bandit's reference settings.
 
-    SPEC section 3: arms ``Normal(0, 0)`` (left, "boring") and ``Normal(1, 10^2)`` (right,
+    As the reference program ran fig 2: arms ``Normal(0, 0)`` (left, "boring") and ``Normal(1, 10^2)`` (right,
     "interesting"); the reference learner with ``alpha = 0.1``, ``gamma = 0.9``, ``epsilon = 1``
     decayed by ``0.999`` before every pull; 100 agents x 10000 pulls; ASRN calibrated on each
     agent's first tenth of the pulls with 10 bins; the plot smoothed by a box filter of 300 pulls.

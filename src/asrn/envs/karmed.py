@@ -1,6 +1,6 @@
 """The k-armed Gaussian bandit, fixed or changing, as a Gymnasium env and in vectorised form.
 
-Arm ``a`` pays ``Normal(mu_a, sigma_a^2)`` (SPEC section 6). Two kinds of change, which combine:
+Arm ``a`` pays ``Normal(mu_a, sigma_a^2)``. Two kinds of change, which combine:
 
 - *switches*: at given pulls the arms' ``mu`` and ``sigma`` are replaced (piecewise-constant
   arms; a switch at pull ``p`` holds from the ``p``-th pull on, counted from 0);
@@ -203,7 +203,7 @@ class KArmedBanditEnv(gym.Env[np.int64, np.int64]):
     """A single-state bandit with ``k`` Gaussian arms, optionally changing over the pulls.
 
     ## Description
-    The k-armed Gaussian bandit of SPEC section 6: boring areas are low-variance arms, the
+    The k-armed Gaussian bandit of the studies beyond the paper's limits: boring areas are low-variance arms, the
     interesting area a high-variance arm with a higher mean. Beyond the paper, the arms may switch
     at given pulls, and their means may drift as random walks.
 

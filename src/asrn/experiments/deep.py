@@ -2,7 +2,7 @@
 naming, the reward treatments ("variants") and how each is built (its environment and its
 learner), the seeds (SB3's, a sweep unit's), a sweep unit's config, and the deep extra's check.
 
-Variants (SPEC sections 4 and 7):
+Variants (the paper's, and the controls a reviewer would ask for):
 
 - ``none``: raw rewards;
 - ``uniform``: the paper's non-adaptive baseline, ``Normal(r, uniform_sigma^2)`` for every reward

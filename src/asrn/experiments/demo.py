@@ -1,6 +1,6 @@
 """The broken-armed bandit demo: the Boring Areas Trap without ASRN, and its cure with it.
 
-Fig 2's parameters (:data:`asrn.envs.bandit.FIG2`, SPEC section 3, reference program):
+Fig 2's parameters (:data:`asrn.envs.bandit.FIG2`, as the reference program ran it):
 arms 0, 0 / 1, 10; alpha 0.1, gamma 0.9, epsilon 1 decayed by 0.999 per pull, optimal
 initialisation, self bootstrap; ASRN calibrated on each agent's first tenth of the pulls. The
 agents learn with the numpy reference learner :func:`asrn.learners.tabular.run_tabular`.

@@ -2,11 +2,11 @@
 
 For each figure asked for, ``DIR/<fig>/`` gets the figure (PNG and PDF), a tidy CSV of the plotted
 data (unsmoothed, per pull) and a ``summary.json``; then ``DIR/report.md`` and a self-contained
-``DIR/report.html`` put each published outcome (SPEC section 3) beside the measured one with its
+``DIR/report.html`` put each published outcome (the paper's text and figures) beside the measured one with its
 95% interval, for every figure folder found in ``DIR``. ``DIR/reproduce.json`` records the command,
 its settings and the wall times.
 
-Outputs (SPEC section 8): the run writes only the files
+Outputs (the rules every command follows): the run writes only the files
 :func:`asrn.experiments.bandit.figures.planned_files` names, inside ``--out``, and records them
 in the folder's list of files asrn wrote (:class:`asrn._io.OutputDir`), and holds the folder's lock
 (:class:`asrn._io.DirLock`) while it runs: a second command into the same folder is refused. A file there that asrn did

@@ -1,7 +1,7 @@
 """The ASRN plumbing shared by every Stable-Baselines3 learner of the package.
 
 Every deep learner hands ASRN the same thing: for each reward it learns from, the raw reward ``r``
-and the update magnitude ``v`` it causes under the networks making the update (SPEC sections 4-5);
+and the update magnitude ``v`` it causes under the networks making the update;
 it gets back the noise ``r' - r`` to add where the reward enters its target. What differs between
 the families is only *where* ``v`` is available:
 

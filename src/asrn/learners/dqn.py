@@ -46,9 +46,9 @@ Supported and refused setups:
 - a custom ``replay_buffer_class`` that rewrites rewards at sample time (``HerReplayBuffer``) works
   with ``"replay"`` only.
 
-Rebooted ASRN (SPEC section 9): with ``refit="periodic"``, pass
-``callback=asrn.learners.sb3_reboot.RebootCallback(epsilon=True, alpha_factor=0.5)`` to ``learn`` to
-restart the exploration schedule and scale the learning rate at each reboot of the scheme.
+Rebooted ASRN (the remedies of the follow-up paper, Noulawe Tchamanbe and Melatagia Yonta, 2021): with
+``refit="periodic"``, pass ``callback=asrn.learners.sb3_reboot.RebootCallback(epsilon=True, alpha_factor=0.5)``
+to ``learn`` to restart the exploration schedule and scale the learning rate at each reboot of the scheme.
 
 ``ASRNDQN(..., asrn=None)`` (the default) learns exactly like ``DQN``: the same weights, bit for bit,
 for the same seed. ``save``/``load`` keep the fitted ASRN state (config, counters, calibration buffer,

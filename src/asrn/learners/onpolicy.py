@@ -8,7 +8,7 @@ the rollout,
 
     delta_t = r_t + gamma (1 - done_t) V(s_{t+1}) - V(s_t),
 
-and for a time-limit truncation ``r_t + gamma V(s_final) - V(s_t)`` (SPEC section 5). ``v`` and the
+and for a time-limit truncation ``r_t + gamma V(s_final) - V(s_t)``. ``v`` and the
 noise are computed when the rollout is complete, just before SB3 computes the returns and
 advantages; the noised rewards ``r'_t ~ Normal(r_t, N_b^2)`` then enter both in place of ``r_t``.
 

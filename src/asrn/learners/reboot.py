@@ -1,8 +1,8 @@
-"""Learner-side reboot actions of "rebooted" ASRN (SPEC section 9), for any learner.
+"""Learner-side reboot actions of "rebooted" ASRN, for any learner.
 
 The follow-up paper (Noulawe Tchamanbe and Melatagia Yonta, 2021) keeps the scheme and *reboots* it:
 with ``refit="periodic"`` the scheme's own procedure starts over every ``period`` rewards (``K``
-recorded un-noised, one passed unchanged at the fit, then the new fit applies: SPEC section 6). At
+recorded un-noised, one passed unchanged at the fit, then the new fit applies). At
 the same moments the learner may act too:
 
 - reset its exploration rate to its start (``rasrn-eps``, ``rasrn-eps-alpha``);

@@ -2,8 +2,7 @@
 
 Needs the ``deep`` extra (``pip install "asrn[deep]"``: torch and stable-baselines3).
 
-What ASRN bins is the TD error of the first critic under the target SAC's own critic loss uses
-(SPEC section 5),
+What ASRN bins is the TD error of the first critic under the target SAC's own critic loss uses,
 
     v = |y - Q_1(s, a)|,   y = r + gamma^k (1 - done) (min_i Q_target_i(s', a') - alpha log pi(a'|s')),
 

@@ -1,4 +1,4 @@
-"""The reboot hook of the Stable-Baselines3 adapters (SPEC section 9, carried over to deep RL).
+"""The reboot hook of the Stable-Baselines3 adapters (rebooted ASRN, carried over to deep RL).
 
 With ``refit="periodic"`` the scheme of an ASRN model (:class:`asrn.learners.dqn.ASRNDQN` and the
 other adapters: ``model.asrn_scheme``) starts its procedure over every ``period`` learned rewards:
@@ -54,7 +54,7 @@ class ScaledSchedule:
 
 class RebootCallback(BaseCallback):
     """At each reboot of the model's periodic ASRN: restart DQN's exploration schedule and/or scale
-    the learning rate by ``alpha_factor`` (SPEC section 9's ``rasrn-eps`` and ``rasrn-eps-alpha``).
+    the learning rate by ``alpha_factor`` (the follow-up paper's ``rasrn-eps`` and ``rasrn-eps-alpha``).
 
     Attributes:
         reboots: the reboots acted on so far.

@@ -1,7 +1,7 @@
 """The tabular Q-learner of the paper's bandit experiments, with optional per-agent ASRN.
 
 It plays the two-armed bandit of the paper (:class:`asrn.envs.bandit.BanditArms`) or a k-armed
-one, fixed or changing (:class:`asrn.envs.karmed.KArms`, SPEC section 6); with two arms both
+one, fixed or changing (:class:`asrn.envs.karmed.KArms`); with two arms both
 give the same numbers.
 
 Two forms with one semantics:
@@ -13,11 +13,12 @@ Two forms with one semantics:
 With one agent and the same seed both draw the same random numbers in the same order and give
 identical records.
 
-Each pull (SPEC section 2):
+Each pull:
 
 0. a reboot (only with a ``periodic`` ASRN, when its procedure starts over at this pull's reward,
    :func:`asrn.learners.reboot.reboot_due`): epsilon back to its start (``reboot_epsilon``) and
-   alpha times ``reboot_alpha`` (SPEC section 9, the follow-up's "rebooted" ASRN);
+   alpha times ``reboot_alpha`` (the "rebooted" ASRN of the follow-up paper, Noulawe Tchamanbe and
+   Melatagia Yonta, 2021);
 1. if ``epsilon > epsilon_min``: ``epsilon <- epsilon * epsilon_decay``; with probability
    ``epsilon`` an arm uniformly at random, else greedy: the highest Q, a tie to the lowest index
    (two arms: right iff ``Q_right > Q_left``, a tie goes left);
@@ -75,7 +76,7 @@ class TabularConfig:
     """Floor of the decay: epsilon is decayed only while ``epsilon > epsilon_min`` (the follow-up's
     0.01; with 0, the reference, it decays at every pull)."""
     reboot_epsilon: bool = False
-    """At each reboot of a periodic ASRN: epsilon back to its start ``epsilon`` (SPEC section 9)."""
+    """At each reboot of a periodic ASRN: epsilon back to its start ``epsilon``."""
     reboot_alpha: float = 1.0
     """At each reboot of a periodic ASRN: alpha multiplied by this factor, in (0, 1] (the follow-up's
     stepwise decay: 0.5). Reboots need ``refit="periodic"``; with any other scheme they never happen."""

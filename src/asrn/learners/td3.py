@@ -2,7 +2,7 @@
 
 Needs the ``deep`` extra (``pip install "asrn[deep]"``: torch and stable-baselines3).
 
-What ASRN bins is the TD error of the first critic under TD3's own target (SPEC section 5),
+What ASRN bins is the TD error of the first critic under TD3's own target,
 
     v = |y - Q_1(s, a)|,   y = r + gamma^k (1 - done) min_i Q_target_i(s', clip(mu_target(s') + eps)),
 

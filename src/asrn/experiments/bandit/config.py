@@ -1,4 +1,4 @@
-"""One frozen config per bandit figure, and the two presets (SPEC section 3).
+"""One frozen config per bandit figure, and the two presets.
 
 ``reference`` (the default) has the values the authors' program ran, which made the published
 images; ``paper`` has the values the paper's text states where it differs (fig 1's arms, learner
@@ -198,7 +198,7 @@ REFERENCE = BanditPreset(
     ),
     fig2=CurveFigure(agents=FIG2.agents, pulls=FIG2.pulls, arms=FIG2_ARMS, learner=FIG2_LEARNER, box=FIG2.box),
 )
-"""SPEC section 3 as the reference program ran it: the values that made the published figures."""
+"""The bandit figures as the reference program ran them: the values that made the published figures."""
 
 PAPER = replace(
     REFERENCE,
@@ -212,7 +212,7 @@ PAPER = replace(
     ),
     fig2=replace(REFERENCE.fig2, arms=replace(FIG2_ARMS, sigma_right=2.5)),
 )
-"""The values the paper's text states (the bracketed ones of SPEC section 3); the rest as in
+"""The values the paper's text states where they differ from the reference program's; the rest as in
 ``reference``. The learner semantics (self bootstrap, quantile bins) stay the reference program's."""
 
 PRESETS = {"reference": REFERENCE, "paper": PAPER}

@@ -1,4 +1,4 @@
-"""What the paper and its published figures state (SPEC section 3), as checkable outcomes.
+"""What the paper and its published figures state, as checkable outcomes.
 
 Each :class:`Outcome` is one published statement, the range of values it means and where its
 measured counterpart sits in a figure's ``summary.json``. :func:`read_heatmap` reads a heat map
@@ -19,7 +19,7 @@ from asrn.stats import wilson_interval
 
 @dataclass(frozen=True)
 class Outcome:
-    """One published outcome (SPEC section 3) and how to read its measured counterpart."""
+    """One published outcome and how to read its measured counterpart."""
 
     quantity: str
     """What is measured, in words."""

@@ -25,7 +25,7 @@ BANDIT_ENGINES = ("fast", "numpy")
 class BanditParams:
     """One bandit run: ``agents`` independent tabular Q-learners, ``pulls`` pulls each.
 
-    Defaults: fig 2 of the reference program (SPEC section 3; :data:`asrn.envs.bandit.FIG2`),
+    Defaults: fig 2 of the reference program (:data:`asrn.envs.bandit.FIG2`),
     without ASRN, with fig 5's 50 agents.
     """
 

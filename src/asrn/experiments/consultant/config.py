@@ -105,7 +105,7 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
     }
 )
 """Algorithm name -> its settings. Shared by every algorithm: gamma 0.9 (the paper's bandits), a
-64 x 64 MLP (SPEC 5: small nets keep SAC/TD3 near 300 steps/s), one environment, CPU."""
+64 x 64 MLP (small nets keep SAC/TD3 near 300 steps/s), one environment, CPU."""
 
 ALGO_NAMES = tuple(ALGORITHMS)
 SMOKE_STEPS = 256
@@ -172,7 +172,8 @@ class ConsultantConfig(DeepConfig):
 
     def learned_transitions(self) -> int:
         """What ASRN's K counts over the run: replayed samples off-policy (``batch_size`` per gradient
-        step), rollout transitions from the second rollout on on-policy (SPEC 5)."""
+        step), rollout transitions from the second rollout on on-policy (the first rollout is
+        scored by an untrained critic)."""
         h = self.hyper()
         if self.algorithm.on_policy:
             return max(self.steps - h["n_steps"], 0)

@@ -1,14 +1,14 @@
 """The driving experiment (paper fig 7) on highway-env's ``highway-fast-v0``.
 
-The paper trained the AutonomousDrivingCookbook's DQN in AirSim; neither runs here (SPEC section 4),
-so the car drives in highway-env instead, with the DQN settings its documentation gives for
-``highway-fast-v0`` (:mod:`~asrn.experiments.drive.config`). Variants
+The paper trained the AutonomousDrivingCookbook's DQN in AirSim; neither runs here (the simulator
+is a large Unreal binary and the cookbook is archived), so the car drives in highway-env instead, with
+the DQN settings its documentation gives for ``highway-fast-v0`` (:mod:`~asrn.experiments.drive.config`). Variants
 (:mod:`asrn.experiments.deep`): ``none``, ``uniform`` (the paper's sigma 0.1), ``asrn``, and the
 controls ``uniform-matched`` and ``normalized``.
 
 Two measures (:mod:`~asrn.experiments.drive.measures`): the paper's, on training episodes (the
 longest drive among the last 20 episodes, box-filtered over 30; its final value per run is
-``final_metric``), and greedy evaluation, the primary score (SPEC 7): every ``eval_every`` steps,
+``final_metric``), and greedy evaluation, the primary score: every ``eval_every`` steps,
 ``eval_episodes`` episodes with exploration off on fixed evaluation seeds; a run's
 ``eval_mean_seconds`` is the mean drive length over its last three evaluations. Per variant
 ``summary.json`` holds the interquartile mean over seeds of both with a bootstrap interval and, for

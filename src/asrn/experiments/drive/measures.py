@@ -1,4 +1,4 @@
-"""The drive's measures of one run, from its episodes and evaluations alone (paper fig 7, SPEC 7).
+"""The drive's measures of one run, from its episodes and evaluations alone (paper fig 7).
 
 - :func:`metric_curve`: the paper's, on training episodes: for each episode index the longest
   drive (seconds) among the last 20 episodes, box-filtered over 30 episodes ('valid' mode); its

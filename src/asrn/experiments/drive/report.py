@@ -1,7 +1,7 @@
 """The drive's analysis, from the run folders' CSV and JSON files alone.
 
 Per variant, over its finished runs (seeds): the interquartile mean of the greedy-evaluation score
-``eval_mean_seconds`` (primary, SPEC 7) and of the paper's ``final_metric`` with stratified-bootstrap
+``eval_mean_seconds`` (primary) and of the paper's ``final_metric`` with stratified-bootstrap
 intervals, means of the tail statistics, and for ``asrn`` the probability of improvement over each
 other variant on the primary score (rliable's definitions). The figures are
 :mod:`~asrn.experiments.drive.plot`'s.
@@ -210,7 +210,8 @@ def summarise(runs: dict[tuple[str, int], dict[str, Any]]) -> dict[str, Any]:
 
 
 def _matched_source(seeds: dict[str, dict[str, Any]], folders: dict[str, str]) -> dict[str, Any] | None:
-    """The ``uniform-matched`` sigma these ASRN runs give, and where it came from (SPEC 7)."""
+    """The ``uniform-matched`` sigma these ASRN runs give, and where it came from: the RMS of the noise ASRN added
+    to every reward it noised, pooled over the finished ``asrn`` runs."""
     from asrn.experiments.deep import matched_sigma
 
     records = {s: e for s, e in seeds.items() if e["finished"] and e["asrn_noised"]}

@@ -1,4 +1,4 @@
-"""Studies beyond the paper's limits (SPEC section 6): many boring arms, long games, changing games.
+"""Studies beyond the paper's limits: many boring arms, long games, changing games.
 
 Each study is data, a runner, a plot and a report section, kept apart as in bsuite:
 

@@ -11,7 +11,8 @@ from asrn._validate import check_seed
 from asrn.experiments.studies.config import STUDIES
 
 ALL_STUDIES = (*STUDIES, "rebooted")
-"""Every study ``asrn study all`` runs: the three of SPEC section 6 and the rebooted one (section 9)."""
+"""Every study ``asrn study all`` runs: the three beyond the paper's limits (many boring arms, long
+games, changing games) and the rebooted one."""
 AGENTS = 1000
 """Agents per run when ``--agents`` is not given."""
 SMOKE_AGENTS = 50

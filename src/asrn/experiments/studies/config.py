@@ -1,4 +1,4 @@
-"""What each study runs: its settings, the strategies it compares and the defaults of SPEC section 6.
+"""What each study runs: its settings, the strategies it compares and their defaults.
 
 Every study plays the fig 2 reference learner (:class:`asrn.learners.tabular.TabularConfig`'s
 defaults: alpha 0.1, gamma 0.9, epsilon 1 decayed by 0.999 per pull, self bootstrap, optimal

@@ -1,20 +1,20 @@
 """A compiled simulator of many independent tabular agents on k-armed bandits, with ASRN.
 
-The semantics are exactly those of :func:`asrn.learners.tabular.run_tabular` (SPEC sections 2
-and 6): per pull, ``epsilon <- epsilon * d``; explore with probability ``epsilon`` (an arm
-uniformly among the k), else greedy (the highest Q, ties to the lowest index: with two arms,
-right iff ``Q_right > Q_left``); the arm pays ``Normal(mu_a, sigma_a^2)``; ``v = |alpha * delta|``
-from the raw reward (paper eq. 1); with ASRN on, each agent records its own ``(v, r)`` pairs
-during calibration, fits (paper eqs. 2-3, the same fit as :func:`asrn.scheme.fit`) at the reward
-that follows them, which passes unchanged, and then learns from ``r' ~ Normal(r, N_b^2)`` (paper
-eq. 4), with the refit strategies of :class:`asrn.scheme.ASRNConfig` (``frozen``, ``window``,
-``periodic``; with ``periodic``, the learner's reboot actions of SPEC section 9, epsilon reset and
-alpha scaled at each reboot, and the decay floor ``epsilon_min``: :mod:`asrn.learners.reboot`);
-the update is ``Q(a) <- Q(a) + alpha (r' + gamma B - Q(a))`` with ``B = Q(a)``
-(``bootstrap="self"``) or ``max Q`` (``"max"``, paper eq. 5). The arms may switch at given pulls
-and their means drift (:class:`asrn.envs.karmed.KArms`). Recorded per pull: the greedy choice
-*before* the update, the loss ``|Q_new - Q_old|`` of the update made, and, when asked, whether the
-greedy choice is the currently best arm and the regret of the arm pulled.
+The semantics are exactly those of :func:`asrn.learners.tabular.run_tabular`: per pull,
+``epsilon <- epsilon * d``; explore with probability ``epsilon`` (an arm uniformly among the k),
+else greedy (the highest Q, ties to the lowest index: with two arms, right iff
+``Q_right > Q_left``); the arm pays ``Normal(mu_a, sigma_a^2)``; ``v = |alpha * delta|`` from the
+raw reward (paper eq. 1); with ASRN on, each agent records its own ``(v, r)`` pairs during
+calibration, fits (paper eqs. 2-3, the same fit as :func:`asrn.scheme.fit`) at the reward that
+follows them, which passes unchanged, and then learns from ``r' ~ Normal(r, N_b^2)`` (paper eq. 4),
+with the refit strategies of :class:`asrn.scheme.ASRNConfig` (``frozen``, ``window``, ``periodic``;
+with ``periodic``, the reboot actions of rebooted ASRN, epsilon reset and alpha scaled at each
+reboot, and the decay floor ``epsilon_min``: :mod:`asrn.learners.reboot`); the update is
+``Q(a) <- Q(a) + alpha (r' + gamma B - Q(a))`` with ``B = Q(a)`` (``bootstrap="self"``) or ``max Q``
+(``"max"``, paper eq. 5). The arms may switch at given pulls and their means drift
+(:class:`asrn.envs.karmed.KArms`). Recorded per pull: the greedy choice *before* the update, the
+loss ``|Q_new - Q_old|`` of the update made, and, when asked, whether the greedy choice is the
+currently best arm and the regret of the arm pulled.
 
 Why numba: the work is a long sequential recurrence per agent (each pull depends on the last),
 independent across agents. Vectorising over agents with numpy pays a full pass over memory per
@@ -143,7 +143,7 @@ class FastRun:
     @property
     def good_share(self) -> np.ndarray:
         """Per agent: the share of pulls at which its greedy choice before the pull was arm 1 (right),
-        in [0, 1] (SPEC section 9's "good choices")."""
+        in [0, 1] (the follow-up paper's "good choices")."""
         if self.agent_right is None:
             raise ValueError("no per-agent counts in this result")
         return self.agent_right / self.n_pulls

@@ -287,7 +287,7 @@ def _pulls(full, two, lit_kind, boot_max, seg, st, lr, rec, buf, edges, noise):
 
 @njit(inline="always")
 def _phase(t, n_pulls, sc):
-    """The scheme's phase holding pull ``t``: ``(kind, end, fit at its end)`` (SPEC sections 1, 6).
+    """The scheme's phase holding pull ``t``: ``(kind, end, fit at its end)``.
 
     Wait ``W`` rewards unchanged; ``K`` recorded; the fit happens at the next reward, which passes
     unchanged; then noised: for good (frozen), until ``P`` rewards after the calibration began,
