@@ -15,7 +15,7 @@ import subprocess
 
 import pytest
 
-import asrn._io as aio
+import asrn._io.atomic as aio  # the writers look atomic_write up here: a patch of it reaches them all
 from asrn._io import WRITTEN_LIST, DirLock, OutputDir, UsageError, atomic_write, write_text_atomic
 from asrn.sweep import store
 from hardening_support import PROBE, cli, error_line, probe_sweep, run_in_process

@@ -110,3 +110,126 @@ def test_no_import_cycle_in_asrn():
 
 def test_cycles_finds_a_circle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+# --------------------------------------------------------------------------------------------
+# Layers: every import points down
+# --------------------------------------------------------------------------------------------
+
+LOWER = (
+    "asrn._io",
+    "asrn._moved",
+    "asrn._scheme_kernels",
+    "asrn._validate",
+    "asrn.envs",
+    "asrn.jax",
+    "asrn.learners",
+    "asrn.reporting",
+    "asrn.scheme",
+    "asrn.stats",
+    "asrn.wrappers",
+)
+"""The library: none of it imports the sweep, the experiments or the command line. (A module that
+names a higher one as a string, imported only when an old name is used, is no import: the
+aliases :mod:`asrn._moved` makes, the registry's lazy entries.)"""
+SWEEP = "asrn.sweep"
+EXPERIMENTS = "asrn.experiments"
+REGISTRY = "asrn.experiments.registry"
+"""The one module of the experiments the sweep imports: experiments are found by name through it,
+and it names their modules as strings, imported when an experiment is first looked up."""
+SWEEP_CLIENTS: dict[str, set[str]] = {
+    # runs its seeds as sweeps (run_sweep), reads their manifests and results, and refuses more
+    # seeds than one sweep takes (MAX_UNITS)
+    "asrn.experiments.consultant.experiment": {"asrn.sweep", "asrn.sweep.spec"},
+    # computes its chunks on the sweep's backends (a pool, Ray), a chunk to a unit
+    "asrn.experiments.suite.run": {"asrn.sweep.backends", "asrn.sweep.spec"},
+    # refuses bad --workers / --backend / --address for those backends before anything runs
+    "asrn.experiments.suite.cli": {"asrn.sweep.runner"},
+}
+"""The experiments that are sweep clients, and the modules of the sweep each may import."""
+
+
+def _within(name: str, *prefixes: str) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+
+def _command_line(module: str) -> bool:
+    """A module of the command line alone: ``asrn.cli``, ``asrn.__main__``, a ``cli`` module."""
+    return module in ("asrn.cli", "asrn.__main__") or module.endswith(".cli")
+
+
+def _adds_a_command(module: str) -> bool:
+    """A module :mod:`asrn.cli` asks for a subcommand (``register``), which may import a ``cli``
+    module: an experiment's package that re-exports its command's ``register``, say."""
+    from asrn.cli import COMMAND_MODULES
+
+    return _command_line(module) or module in COMMAND_MODULES
+
+
+def layer(module: str) -> str:
+    """``lower``, ``sweep``, ``experiments`` or ``command line`` (by name; ``asrn`` itself is lower)."""
+    if module == "asrn" or _within(module, *LOWER):
+        return "lower"
+    if _command_line(module):
+        return "command line"
+    if _within(module, SWEEP):
+        return "sweep"
+    if _within(module, EXPERIMENTS):
+        return "experiments"
+    return "none"
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Every import that runs back up the layers."""
+    bad = []
+    for module, targets in sorted(graph.items()):
+        here = layer(module)
+        for target in sorted(targets):
+            if _within(module, "asrn._io") and not _within(target, "asrn._io"):
+                bad.append(f"{module} imports {target}: asrn._io is the leaf, it imports nothing else of asrn")
+            elif here == "lower" and (_within(target, SWEEP, EXPERIMENTS) or _command_line(target)):
+                bad.append(f"{module} imports {target}: the library imports nothing above it")
+            elif _command_line(target) and not _adds_a_command(module):
+                bad.append(f"{module} imports {target}: only the command line imports the command line")
+            elif here == "sweep" and _within(target, EXPERIMENTS) and target != REGISTRY:
+                bad.append(f"{module} imports {target}: the sweep finds experiments by name ({REGISTRY})")
+            elif module == REGISTRY and _within(target, SWEEP, EXPERIMENTS):
+                bad.append(f"{module} imports {target}: the registry names experiments' modules as strings")
+            elif here == "experiments" and _within(target, SWEEP) and target not in SWEEP_CLIENTS.get(module, ()):
+                bad.append(f"{module} imports {target}: only a sweep client imports the sweep (SWEEP_CLIENTS)")
+    return bad
+
+
+def test_every_module_has_a_layer():
+    assert [m for m in import_graph() if layer(m) == "none"] == []
+
+
+def test_every_import_points_down_the_layers():
+    bad = layer_violations(import_graph())
+    assert bad == [], "imports that run back up: " + "; ".join(bad)
+
+
+def test_every_sweep_client_still_imports_the_sweep():
+    graph = import_graph()
+    stale = [m for m in SWEEP_CLIENTS if not any(_within(t, SWEEP) for t in graph[m])]
+    assert stale == [], f"no longer a sweep client, remove it from SWEEP_CLIENTS: {stale}"
+
+
+def test_the_layer_check_finds_each_import_that_runs_back_up():
+    graph = import_graph()
+    for module, target in [
+        ("asrn._io.outdir", "asrn.scheme"),
+        ("asrn.stats", "asrn.experiments.deep"),
+        ("asrn.learners.tabular", "asrn.sweep.spec"),
+        ("asrn.reporting", "asrn.cli"),
+        ("asrn.sweep.spec", "asrn.experiments.bandit.sweep"),
+        ("asrn.sweep.runner", "asrn.sweep.cli"),
+        ("asrn.experiments.registry", "asrn.experiments.probe"),
+        ("asrn.experiments.deep", "asrn.sweep.runner"),
+        ("asrn.experiments.suite.run", "asrn.sweep.runner"),
+        ("asrn.experiments.consultant.experiment", "asrn.experiments.consultant.cli"),
+        ("asrn.experiments.drive.run", "asrn.cli"),
+    ]:
+        assert target in graph and target not in graph[module], (module, target)
+        bad = layer_violations({**graph, module: graph[module] | {target}})
+        assert [b for b in bad if b.startswith(f"{module} imports {target}:")], (module, target)

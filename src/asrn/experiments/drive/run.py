@@ -109,6 +109,7 @@ def evaluate(model: Any, env: Any, seeds: list[int], policy_frequency: float) ->
         out.append({"episode": k, "seconds": steps / policy_frequency, "crashed": int(crashed), "return": ret})
     return out
 
+
 # --------------------------------------------------------------------------------------------
 # One run
 # --------------------------------------------------------------------------------------------
