@@ -43,17 +43,23 @@ class FakeProgram:
         assert len(seeds) == len(noise) == self.batch
         out = {k: [] for k in ("score", "td_boring", "td_interesting", "interesting_share")}
         noised, var = [], []
-        for s, (a, u, w) in zip(seeds, noise, strict=True):
+        by_action = []
+        for s, (a, u, w, inverted, marked) in zip(seeds, noise, strict=True):
             rng = np.random.default_rng([int(s), 7])
             base = rng.uniform(0.1, 0.9)
-            out["score"].append(round(float(np.clip(base + 0.1 * a - 0.05 * u - w, 0, 1)), 3))
+            out["score"].append(round(float(np.clip(base + 0.1 * a - 0.05 * u - w + 0.2 * marked, 0, 1)), 3))
             out["td_boring"].append(rng.random(POINTS))
             out["td_interesting"].append(rng.random(POINTS) * 10 * (1 + a))
             out["interesting_share"].append(base)
-            n = 100 if (a or u or w) else 0
+            # inverted puts 0.8 of asrn's RMS; marked noises only the boring half of the samples
+            n = (50 if marked else 100) if (a or u or w) else 0
             noised.append(n)
-            var.append(n * (2.0 * a + u + w) ** 2)
+            v = n * (2.0 * a * (0.8 if inverted else 1.0) + u + w) ** 2
+            var.append(v)
+            by_action.append([v, 0.0] if marked else [v / 2, v / 2])
         res = {k: np.array(v, dtype=np.float64) for k, v in out.items()}
+        res["noise_sq_by_action"] = np.array(by_action, dtype=np.float64)
+        res["learned_by_action"] = np.full((len(seeds), 2), 60, dtype=np.int64)
         res["asrn_noised"] = np.array(noised)
         res["asrn_noise_var_sum"] = np.array(var, dtype=np.float64)
         res["asrn_calibrated"] = res["asrn_noised"] > 0
@@ -279,11 +285,15 @@ def test_the_dose_response_writes_its_table_summary_and_figure_from_the_runs(tmp
             assert cell["score_iqm"]["value"] == pytest.approx(iqm(np.array([float(r["score"]) for r in mine])))
             # Both conditions add the same RMS noise: 2c (asrn, the fake's), c * sigma_matched (uniform).
             assert cell["noise_rms"] == pytest.approx(2.0 * c)
-        d = s["asrn_minus_uniform"][key]
+        if c == 0:
+            continue
+        (d,) = [d for d in s["comparisons"] if (d["x"], d["y"], d["amount"]) == ("asrn", "uniform", c)]
         a = np.array([r["success"] == "True" for r in rows if r["condition"] == "asrn" and float(r["amount"]) == c])
         u = np.array([r["success"] == "True" for r in rows if r["condition"] == "uniform" and float(r["amount"]) == c])
         assert d["success_fraction"]["value"] == pytest.approx(a.mean() - u.mean())
         assert d["success_fraction"]["low"] <= d["success_fraction"]["value"] <= d["success_fraction"]["high"]
+        assert d["discordant"] == [int(np.sum(a & ~u)), int(np.sum(~a & u))]
+        assert 0.0 <= d["p_value"] <= d["p_holm"] <= 1.0
     # At c = 0 both conditions are the plain learner: identical rows.
     zero = [r for r in rows if float(r["amount"]) == 0.0]
     by = {c: [r["score"] for r in zero if r["condition"] == c] for c in ("asrn", "uniform")}
@@ -354,3 +364,56 @@ def test_the_real_engine_runs_the_consultant_and_c_zero_is_none(tmp_path):
     none, zero = study.rows[:2], study.rows[2:]
     assert [r["score"] for r in none] == [r["score"] for r in zero] == [float(r["score"]) for r in rows[:2]]
     assert [r["td_interesting_final"] for r in none] == [r["td_interesting_final"] for r in zero]
+
+
+def test_the_allocation_controls_are_scaled_to_asrns_noise_rms_from_their_probes(tmp_path):
+    out = tmp_path / "alloc"
+    conditions = ["asrn", "uniform", "inverted", "oracle-boring"]
+    summary = run_dose_response(out, ["dqn"], seeds=4, chunk=2, smoke=True, engine=FakeEngine(), progress=False,
+                                conditions=conditions, amounts=(0.0, 1.0, 2.0))  # fmt: skip
+    rows = _rows(out / "seeds.csv")
+    # The probes set the controls' scale and are no rows of the study.
+    assert {r["condition"] for r in rows} == set(conditions)
+    assert len(rows) == len(conditions) * 3 * 4
+    record = json.loads((out / "dqn" / "matched_sigma.json").read_text())
+    # The fake's inverted allocation gives 0.8 of asrn's RMS, its oracle-boring half the variance.
+    assert record["factors"]["inverted"] == pytest.approx(1.25)
+    assert record["factors"]["oracle-boring"] == pytest.approx(math.sqrt(2.0))
+    s = summary["algos"]["dqn"]
+    assert s["factors"] == pytest.approx(record["factors"])
+    # Matched on the noise per learned transition (the fake learns 120 per run): oracle-boring puts
+    # sqrt(2) times asrn's per-reward RMS on the half of the rewards it noises.
+    for c in (1.0, 2.0):
+        cell = {cond: s["conditions"][cond][f"{c:g}"] for cond in conditions}
+        for cond in conditions:
+            assert cell[cond]["noise_rms_learned"] == pytest.approx(2.0 * c * math.sqrt(100 / 120)), (cond, c)
+        assert cell["inverted"]["noise_rms"] == pytest.approx(2.0 * c)
+        assert cell["oracle-boring"]["noise_rms"] == pytest.approx(2.0 * c * math.sqrt(2.0))
+    oracle = [r for r in rows if r["condition"] == "oracle-boring" and float(r["amount"]) == 2.0]
+    assert all(float(r["noise_rms_interesting"]) == 0.0 < float(r["noise_rms_boring"]) for r in oracle)
+    assert all(float(r["noise_marked_only"]) == 1.0 for r in oracle)
+    pairs = {(d["x"], d["y"], d["amount"]) for d in s["comparisons"]}
+    for c in (1.0, 2.0):
+        for other in ("uniform", "inverted", "oracle-boring"):
+            assert ("asrn", other, c) in pairs
+    assert all(0.0 <= d["p_value"] <= d["p_holm"] <= 1.0 for d in s["comparisons"])
+    assert "Holm" in (out / "summary.md").read_text()
+
+
+def test_the_dose_response_options_are_refused_outside_it_and_bad_ones_by_name(tmp_path, capsys):
+    from asrn.cli import main
+
+    for extra in (["--conditions", "inverted"], ["--amounts", "1"], ["--loss", "mse"]):
+        assert main(["consultant", "--engine", "jax", "--seeds", "2", "--out", str(tmp_path / "a"), *extra]) == 2
+        assert "option of the dose-response" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
+    with pytest.raises(UsageError, match="conditions"):
+        run_dose_response(tmp_path / "b", ["dqn"], seeds=2, conditions=["asrn", "oracle"], engine=FakeEngine())
+    with pytest.raises(UsageError, match="PPO"):
+        run_dose_response(tmp_path / "b", ["ppo"], seeds=2, loss="mse", engine=FakeEngine())
+
+
+def test_the_engines_choices_are_the_environments_actions():
+    from asrn.jax import envs
+
+    assert (engine_module.BORING, engine_module.INTERESTING) == (envs.BORING, envs.INTERESTING)

@@ -39,7 +39,7 @@ class FakeProgram:
         assert len(seeds) == len(noise) == self.batch
         out = {k: [] for k in ("score", "td_boring", "td_interesting", "interesting_share")}
         noised, var = [], []
-        for s, (a, u, w) in zip(seeds, noise, strict=True):
+        for s, (a, u, w, _, _) in zip(seeds, noise, strict=True):
             rng = np.random.default_rng([int(s), 7])
             base = rng.uniform(0.1, 0.9)
             out["score"].append(round(float(np.clip(base + 0.1 * a - 0.05 * u - w, 0, 1)), 3))

@@ -28,6 +28,8 @@ def register(subparsers: Any) -> None:
             "  asrn consultant --engine jax --algo ppo --seeds 1000 --out runs/consultant-jax\n"
             "  asrn consultant --engine jax --dose-response dqn --seeds 200 --chunk 25 --out runs/dose\n"
             "  asrn consultant --engine jax --dose-response --report-only --out runs/dose   # redraw from the chunks\n"
+            "  asrn consultant --engine jax --dose-response dqn --conditions asrn uniform inverted oracle-boring "
+            "--out runs/alloc   # the allocation controls\n"
             "  asrn consultant --smoke --out /tmp/consultant-smoke   # seconds; its numbers mean nothing"
         ),
     )
@@ -60,6 +62,24 @@ def register(subparsers: Any) -> None:
     p.add_argument("--dose-response", nargs="*", choices=("dqn", "ppo"), default=None, metavar="ALGO",
                    help="jax engine: the dose-response study (asrn c*N_b vs uniform c*sigma_matched, c in "
                    "0..4) for these algorithms (default: dqn ppo)")  # fmt: skip
+    p.add_argument("--conditions", nargs="+", default=None, metavar="C",
+                   choices=("asrn", "uniform", "inverted", "oracle-boring"),
+                   help="with --dose-response: the allocations compared at each amount (default: asrn uniform; "
+                   "the controls inverted and oracle-boring are scaled to asrn's noise RMS)")  # fmt: skip
+    p.add_argument(
+        "--amounts",
+        nargs="+",
+        type=float,
+        default=None,
+        metavar="c",
+        help="with --dose-response: the amounts c (default 0 0.25 0.5 1 2 4; 1 must be among them)",
+    )
+    p.add_argument(
+        "--loss",
+        choices=("huber", "mse"),
+        default=None,
+        help="with --dose-response: DQN's TD loss (default huber, as SB3's)",
+    )
     p.add_argument("--compare", nargs="+", default=None, metavar="DIR",
                    help="with --dose-response: SB3 consultant folders to cross-check none, asrn against "
                    "(default: none)")  # fmt: skip
@@ -83,6 +103,9 @@ def main(args: argparse.Namespace) -> int:
         from asrn.experiments.dose_response.cli import main as dose_main
 
         return dose_main(args)
+    for option in ("conditions", "amounts", "loss"):
+        if getattr(args, option, None) is not None:
+            raise UsageError(f"--{option} is an option of the dose-response study: add --engine jax --dose-response")
     if args.engine == "jax" or jax_options:
         from asrn.experiments.consultant_jax.cli import main as jax_main
 

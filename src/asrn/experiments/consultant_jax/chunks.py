@@ -2,7 +2,7 @@
 
 A study is every condition of every phase on every seed; phase 1's ``uniform-matched`` conditions
 take their sigma from phase 0's runs of ``matched_from`` (ASRN at amount 1): the RMS of the noise
-ASRN added, pooled over those runs (SPEC 7), summed exactly (:func:`math.fsum`) in seed order, so
+ASRN added, pooled over those runs, summed exactly (:func:`math.fsum`) in seed order, so
 that it does not depend on how the seeds were chunked. Each phase's seeds are laid out in chunks
 of ``config.chunk`` consecutive seeds (the last one short, never padded), a chunk being every
 condition of its phase on its seeds, trained by one compiled program call.
@@ -26,7 +26,9 @@ import numpy as np
 
 from asrn._io import OutputDir, UsageError, read_json
 from asrn.experiments.consultant_jax.config import (
+    ALLOCATIONS,
     MATCHED,
+    PROBES,
     SEED_LIMIT,
     Condition,
     JaxConsultantConfig,
@@ -57,9 +59,22 @@ def parse_label(label: str) -> Condition:
     return Condition(variant, float(amount) if amount else 1.0)
 
 
+LEGACY_FIELDS = {
+    "noise_inverted": 0.0,
+    "noise_marked_only": 0.0,
+    "learned_boring": math.nan,
+    "learned_interesting": math.nan,
+    "noise_rms_boring": math.nan,
+    "noise_rms_interesting": math.nan,
+}
+"""Fields that chunks made before the allocation controls lack: no control, no per-choice log."""
+
+
 def normalise_row(row: dict[str, Any]) -> dict[str, Any]:
     """A row with its ASRN fields as the SB3 engine writes them (:func:`~.config.asrn_fields`):
-    rows of the legacy chunk format wrote a ``none`` run's scheme counters."""
+    rows of the legacy chunk format wrote a ``none`` run's scheme counters; fields of the controls
+    that older chunks lack take :data:`LEGACY_FIELDS`."""
+    row = {**LEGACY_FIELDS, **row}
     numbers = (float(row["noise_asrn_scale"]), float(row["noise_uniform_sigma"]), float(row["noise_always_sigma"]))
     fixed = asrn_fields(numbers, row["asrn_calibrated"], int(row["asrn_noised"]), float(row["asrn_noise_var_sum"]))
     if numbers[0] or numbers[1]:
@@ -67,16 +82,19 @@ def normalise_row(row: dict[str, Any]) -> dict[str, Any]:
     return {**row, **fixed}
 
 
-def matched_record(
-    rows: list[dict[str, Any]], source: Condition, folder: str, config: JaxConsultantConfig
-) -> dict[str, Any]:
-    """uniform-matched's sigma from the ``source`` runs among ``rows``, with its source."""
+def _pooled(rows: list[dict[str, Any]], source: Condition) -> tuple[list[dict[str, Any]], int, float]:
     mine = sorted(
         (r for r in rows if r["variant"] == source.variant and float(r["amount"]) == source.amount),
         key=lambda r: int(r["seed"]),
     )
-    noised = sum(int(r["asrn_noised"]) for r in mine)
-    var_sum = math.fsum(float(r["asrn_noise_var_sum"]) for r in mine)
+    return mine, sum(int(r["asrn_noised"]) for r in mine), math.fsum(float(r["asrn_noise_var_sum"]) for r in mine)
+
+
+def matched_record(
+    rows: list[dict[str, Any]], source: Condition, folder: str, config: JaxConsultantConfig
+) -> dict[str, Any]:
+    """uniform-matched's sigma from the ``source`` runs among ``rows``, with its source."""
+    mine, noised, var_sum = _pooled(rows, source)
     if noised == 0:
         raise ValueError("no noised rewards in the asrn runs: cannot match their noise")
     return {
@@ -94,6 +112,60 @@ def matched_record(
             "noised_rewards": noised,
             "noise_var_sum": var_sum,
         },
+    }
+
+
+def _learned(rows: list[dict[str, Any]]) -> int:
+    """The learned transitions of ``rows`` (both choices; 0 where an engine does not log them)."""
+    total = 0
+    for r in rows:
+        for choice in ("boring", "interesting"):
+            k = r.get(f"learned_{choice}")
+            if k in (None, "", "nan") or (isinstance(k, float) and math.isnan(k)):
+                return 0
+            total += int(float(k))
+    return total
+
+
+def with_factors(record: dict[str, Any], rows: list[dict[str, Any]], controls: Sequence[str]) -> dict[str, Any]:
+    """The matched-sigma record with each allocation control's scale factor: the one that gives the
+    control, at amount 1, the noise variance asrn added per learned transition, pooled over the same
+    seeds (``sqrt((asrn var sum / asrn learned) / (probe var sum / probe learned))``). For ``inverted``
+    this is asrn's RMS per noised reward; ``oracle-boring`` noises only the boring choice's rewards,
+    so it gets more noise on each of them, as much in all as asrn spreads over both."""
+    asrn_rows = [r for r in rows if r["variant"] == record["source"]["variant"]]
+    asrn_rows = [r for r in asrn_rows if float(r["amount"]) == float(record["source"]["amount"])]
+    asrn_var = math.fsum(float(r["asrn_noise_var_sum"]) for r in asrn_rows)
+    asrn_learned = _learned(asrn_rows)
+    factors, probes = {}, {}
+    for control in controls:
+        probe = Condition(PROBES[control])
+        mine, noised, var_sum = _pooled(rows, probe)
+        if noised == 0 or var_sum <= 0:
+            raise ValueError(f"no noise in the {probe.variant} runs: cannot scale {control} to asrn's noise")
+        learned = _learned(mine)
+        if learned and asrn_learned:
+            factor = math.sqrt((asrn_var / asrn_learned) / (var_sum / learned))
+        else:  # an engine that does not log its learned transitions: per noised reward
+            factor = record["matched_sigma"] / math.sqrt(var_sum / noised)
+        factors[control] = factor
+        probes[control] = {
+            "variant": probe.variant,
+            "seeds": len(mine),
+            "noised_rewards": noised,
+            "noise_var_sum": var_sum,
+            "learned_transitions": learned,
+            "noise_rms": math.sqrt(var_sum / noised),
+        }
+    return {
+        **record,
+        "factors": factors,
+        "factors_definition": "per control: the scale that gives it, at amount 1, asrn's noise variance per "
+        "learned transition, pooled over the same seeds: sqrt((asrn's var sum / its learned transitions) / "
+        "(the probe's var sum / its learned transitions)) (inverted-probe: ASRN's N_b in reverse bin order; "
+        "oracle-boring-probe: matched_sigma on the boring choice's rewards only)",
+        "asrn_learned_transitions": asrn_learned,
+        "probes": probes,
     }
 
 
@@ -137,8 +209,15 @@ class PhasedStudy:
         self.seeds, self.seed_start = check_seeds(seeds, seed_start)
         self.phases = [list(p) for p in phases if p]
         for i, phase in enumerate(self.phases):
-            if any(c.variant == MATCHED for c in phase) and (i == 0 or matched_from not in self.phases[0]):
-                raise UsageError(f"uniform-matched needs the {matched_from.label} runs in an earlier phase (its sigma)")
+            sigma_users = [c for c in phase if c.variant in (MATCHED, *ALLOCATIONS, PROBES["oracle-boring"])]
+            if sigma_users and (i == 0 or matched_from not in self.phases[0]):
+                raise UsageError(
+                    f"{sigma_users[0].variant} needs the {matched_from.label} runs in the first phase (its sigma)"
+                )
+            earlier = {c.variant for p in self.phases[:i] for c in p}
+            for c in phase:
+                if c.variant in ALLOCATIONS and PROBES[c.variant] not in earlier:
+                    raise UsageError(f"{c.variant} needs its {PROBES[c.variant]} runs in an earlier phase (its scale)")
         check_runs(self.seeds, sum(len(p) for p in self.phases))  # before any seed is laid out
         self.matched_file = matched_file
         self.label = label or f"jax {config.algo}"
@@ -196,19 +275,22 @@ class PhasedStudy:
         from asrn.jax.runner import run as run_chunks
 
         programs: dict[int, Any] = {}
-        sigma: float | None = None
+        sigma: dict[str, Any] | None = None
         matched: dict[str, Any] | None = None
         rows: list[dict[str, Any]] = []
         done_all = []
         bar = progress_bar(self.total, progress, self.label)
         try:
             for p, (phase, chunks) in enumerate(zip(self.phases, self.chunks, strict=True)):
-                if p > 0 and any(c.variant == MATCHED for c in phase):
+                controls = sorted({c.variant for c in phase if c.variant in ALLOCATIONS})
+                if p > 0 and (controls or any(c.variant in (MATCHED, PROBES["oracle-boring"]) for c in phase)):
                     matched = matched_record(rows, self.matched_from, self.folder, self.config)
+                    if controls:
+                        matched = with_factors(matched, rows, controls)
                     outdir.write_json(self.matched_file, matched, allow_nan=False)
-                    sigma = matched["matched_sigma"]
+                    sigma = matched
 
-                def compute(chunk: Any, phase: list[Condition] = phase, sigma: float | None = sigma):
+                def compute(chunk: Any, phase: list[Condition] = phase, sigma: dict[str, Any] | None = sigma):
                     batch = len(phase) * len(chunk.seeds)
                     first = batch not in programs
                     if first:
@@ -348,4 +430,14 @@ class _RecordedEngine:
         raise RuntimeError("a report of the chunks on disk computes nothing")
 
 
-__all__ = ["PhasedStudy", "Study", "engine_code", "matched_record", "normalise_row", "parse_label", "run_chunks"]
+__all__ = [
+    "LEGACY_FIELDS",
+    "PhasedStudy",
+    "Study",
+    "engine_code",
+    "matched_record",
+    "normalise_row",
+    "parse_label",
+    "run_chunks",
+    "with_factors",
+]

@@ -16,7 +16,16 @@ from asrn._validate import check_choice, check_int, check_real, check_seed
 
 ALGOS = ("dqn", "ppo")
 VARIANTS = ("none", "uniform", "uniform-matched", "asrn")
-"""The variants the JAX engine runs: a condition each, as numbers."""
+"""The variants the consultant command runs on the JAX engine: a condition each, as numbers."""
+ALLOCATIONS = ("inverted", "oracle-boring")
+"""The allocation controls, at asrn's noise RMS (the dose-response study's ``--conditions``):
+``inverted``, ASRN's per-bin noise in reverse bin order (most where ``|TD|`` is large);
+``oracle-boring``, one sigma on the boring choice's learned transitions and none on the others."""
+PROBES = {"inverted": "inverted-probe", "oracle-boring": "oracle-boring-probe"}
+"""Each allocation control's probe: the same allocation at a known scale (inverted: ASRN's own
+``N_b`` reversed; oracle-boring: sigma_matched on the boring choice), run at amount 1 on every
+seed before it, so that the control's scale is the one that gives asrn's pooled noise RMS."""
+ALL_VARIANTS = (*VARIANTS, *ALLOCATIONS, *PROBES.values())
 REFUSED = {
     "normalized": "the JAX engine has no reward normalisation (VecNormalize); run it with --engine sb3",
     "qrdqn": "the JAX engine has no QR-DQN; run it with --engine sb3",
@@ -46,8 +55,17 @@ ROW_COLUMNS = (
     "noise_asrn_scale",
     "noise_uniform_sigma",
     "noise_always_sigma",
+    "noise_inverted",
+    "noise_marked_only",
+    "learned_boring",
+    "learned_interesting",
+    "noise_rms_boring",
+    "noise_rms_interesting",
 )
-"""The columns of a run's row: the SB3 engine's (seed .. reward_scale), then the condition's numbers."""
+"""The columns of a run's row: the SB3 engine's (seed .. reward_scale), then the condition's numbers,
+then where the noise went: the learned transitions with each choice (what ASRN's ``K`` counts) and
+the RMS of the noise on each choice's rewards over them (``sqrt(sum (r' - r)^2 / learned)``, the
+first ``K`` passing unchanged; nan for a choice never learned from)."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +99,8 @@ class JaxConsultantConfig:
     """Fresh observations on which the final greedy policy is judged."""
     chunk: int = 50
     """Seeds per compiled batch (and per file written): a killed run loses at most one chunk."""
+    loss: str = "huber"
+    """DQN's TD loss: ``"huber"`` (SB3's) or ``"mse"`` (the squared error); PPO takes only the default."""
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
@@ -106,6 +126,9 @@ class JaxConsultantConfig:
         check_real("gamma", self.gamma, low=0.0, high=1.0)
         check_real("uniform_sigma", self.uniform_sigma, low=0.0)
         check_choice("noise_timing", self.noise_timing, ("replay", "store"))
+        check_choice("loss", self.loss, ("huber", "mse"))
+        if self.algo != "dqn" and self.loss != "huber":
+            raise ValueError(f"loss {self.loss!r} is a setting of DQN; PPO has no TD loss to change")
         if self.curve_points > self.steps:
             raise ValueError(f"curve_points must be <= steps ({self.steps}), got {self.curve_points}")
 
@@ -138,7 +161,7 @@ class JaxConsultantConfig:
 @dataclass(frozen=True)
 class Condition:
     """A variant at an amount of noise: its ``NoiseParams`` numbers (``asrn_scale``,
-    ``uniform_sigma``, ``always_sigma``; see :mod:`asrn.jax.scheme`)."""
+    ``uniform_sigma``, ``always_sigma``, ``inverted``, ``marked_only``; see :mod:`asrn.jax.scheme`)."""
 
     variant: str
     amount: float = 1.0
@@ -146,23 +169,46 @@ class Condition:
     def __post_init__(self) -> None:
         if self.variant in REFUSED:
             raise UsageError(f"variant {self.variant!r}: {REFUSED[self.variant]}")
-        check_choice("variant", self.variant, VARIANTS)
+        check_choice("variant", self.variant, ALL_VARIANTS)
         check_real("amount", self.amount, low=0.0)
+        if self.variant in PROBES.values() and self.amount != 1.0:
+            raise ValueError(f"{self.variant} runs at amount 1 only, got {self.amount}")
 
     @property
     def label(self) -> str:
         return self.variant if self.amount == 1.0 else f"{self.variant}@{self.amount:g}"
 
-    def noise(self, config: JaxConsultantConfig, sigma_matched: float | None) -> tuple[float, float, float]:
+    def noise(self, config: JaxConsultantConfig, matched: float | dict[str, Any] | None) -> tuple[float, ...]:
+        """The condition's five numbers. ``matched``: uniform-matched's sigma, or a matched-sigma
+        record (:func:`asrn.experiments.consultant_jax.chunks.matched_record`) whose ``factors``
+        scale the allocation controls to asrn's RMS (measured on their probes)."""
+        c = float(self.amount)
         if self.variant == "none":
-            return (0.0, 0.0, 0.0)
+            return (0.0, 0.0, 0.0, 0.0, 0.0)
         if self.variant == "asrn":
-            return (self.amount, 0.0, 0.0)
+            return (c, 0.0, 0.0, 0.0, 0.0)
         if self.variant == "uniform":
-            return (0.0, 0.0, self.amount * config.uniform_sigma)
-        if sigma_matched is None or not sigma_matched > 0:
-            raise ValueError("uniform-matched needs sigma_matched > 0, measured from the asrn runs")
-        return (0.0, self.amount * sigma_matched, 0.0)
+            return (0.0, 0.0, c * config.uniform_sigma, 0.0, 0.0)
+        if self.variant == "inverted-probe":
+            return (c, 0.0, 0.0, 1.0, 0.0)
+        record = matched if isinstance(matched, dict) else {"matched_sigma": matched}
+        if self.variant == "inverted":
+            return (c * _factor(record, self.variant), 0.0, 0.0, 1.0, 0.0)
+        sigma = record.get("matched_sigma")
+        if sigma is None or not sigma > 0:
+            raise ValueError(f"{self.variant} needs sigma_matched > 0, measured from the asrn runs")
+        if self.variant == "oracle-boring-probe":
+            return (0.0, c * sigma, 0.0, 0.0, 1.0)
+        if self.variant == "oracle-boring":
+            return (0.0, c * sigma * _factor(record, self.variant), 0.0, 0.0, 1.0)
+        return (0.0, c * sigma, 0.0, 0.0, 0.0)
+
+
+def _factor(record: dict[str, Any], variant: str) -> float:
+    factor = (record.get("factors") or {}).get(variant)
+    if factor is None or not factor > 0:
+        raise ValueError(f"{variant} needs its scale factor > 0, measured from its probe's runs ({PROBES[variant]})")
+    return float(factor)
 
 
 def check_variants(variants: Sequence[str]) -> list[str]:
@@ -172,6 +218,11 @@ def check_variants(variants: Sequence[str]) -> list[str]:
     if not out:
         raise UsageError("name at least one variant")
     for v in out:
+        if v in ALLOCATIONS or v in PROBES.values():
+            raise UsageError(
+                f"variant {v!r} is an allocation control of the dose-response study: "
+                "asrn consultant --engine jax --dose-response dqn --conditions asrn uniform inverted oracle-boring"
+            )
         Condition(v)
     if MATCHED in out and "asrn" not in out:
         raise UsageError("variant uniform-matched needs the asrn variant in the same run (its sigma comes from it)")
@@ -193,7 +244,7 @@ def asrn_fields(numbers: Sequence[float], calibrated: bool, noised: int, var_sum
     """The row's ASRN fields as the SB3 engine writes them: a condition with ASRN's noise off
     (``none``, the paper's ``uniform``, any amount 0) has no scheme there (``False, 0, 0.0, nan``);
     otherwise what the scheme did, its noise RMS ``sqrt(var_sum / noised)`` (nan before any)."""
-    asrn_scale, uniform_sigma, _ = numbers
+    asrn_scale, uniform_sigma = numbers[0], numbers[1]
     if asrn_scale == 0.0 and uniform_sigma == 0.0:
         return {"asrn_calibrated": False, "asrn_noised": 0, "asrn_noise_var_sum": 0.0, "asrn_noise_rms": math.nan}
     rms = math.sqrt(var_sum / noised) if noised else math.nan
@@ -207,6 +258,9 @@ def asrn_fields(numbers: Sequence[float], calibrated: bool, noised: int, var_sum
 
 __all__ = [
     "ALGOS",
+    "ALLOCATIONS",
+    "ALL_VARIANTS",
+    "PROBES",
     "MATCHED",
     "OUTPUTS",
     "ROW_COLUMNS",

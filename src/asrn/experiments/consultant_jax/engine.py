@@ -36,6 +36,9 @@ CODE_MODULES = (
     "asrn.experiments.consultant_jax.config",
 )
 """The modules whose source makes a chunk's numbers, the agent's apart (:meth:`JaxEngine.code_files`)."""
+BORING, INTERESTING = 0, 1
+"""The deep bandit's actions (:data:`asrn.jax.envs.BORING`, :data:`asrn.jax.envs.INTERESTING`),
+here without importing JAX."""
 FIXED_BYTES = 256 * 2**20
 """Memory of a process running a compiled program before its runs allocate (jax, XLA's runtime
 and the compiled code): added to the agents' own estimate (``estimate_bytes``)."""
@@ -47,9 +50,10 @@ class Program(Protocol):
     batch: int
 
     def run(self, seeds: np.ndarray, noise: np.ndarray) -> dict[str, np.ndarray]:
-        """Train ``seeds`` (int64 [M]) under ``noise`` (float32 [M, 3]); return per run: ``score`` [M],
-        ``td_boring`` and ``td_interesting`` [M, P], ``interesting_share`` [M], ``asrn_calibrated`` [M],
-        ``asrn_noised`` [M], ``asrn_noise_var_sum`` [M]."""
+        """Train ``seeds`` (int64 [M]) under ``noise`` (float32 [M, 5], :class:`~.config.Condition`'s
+        numbers); return per run: ``score`` [M], ``td_boring`` and ``td_interesting`` [M, P],
+        ``interesting_share`` [M], ``asrn_calibrated`` [M], ``asrn_noised`` [M], ``asrn_noise_var_sum``
+        [M], ``noise_sq_by_action`` and ``learned_by_action`` [M, 2]."""
         ...
 
 
@@ -94,6 +98,8 @@ class JaxEngine:
         wanted["net_width"] = config.net_width
         if config.algo == "dqn":
             wanted["noise_timing"] = config.noise_timing
+            wanted["loss"] = config.loss
+            wanted["marked_action"] = BORING  # what oracle-boring noises
         missing = sorted(k for k in wanted if k not in names)
         if missing:
             raise ValueError(f"{cls.__name__} has no field for {', '.join(missing)}")
@@ -132,7 +138,8 @@ class JaxEngine:
             "agent": _plain(asdict(agent)),
             "scheme": _plain(asdict(self.scheme_params(config, agent))),
             "env_params": _plain(_as_dict(env_params)),
-            "noise_params": "per run: (asrn_scale, uniform_sigma, always_sigma), see seeds.csv noise_* columns",
+            "noise_params": "per run: (asrn_scale, uniform_sigma, always_sigma, inverted, marked_only), see "
+            "seeds.csv noise_* columns",
             "versions": versions,
         }
 
@@ -206,7 +213,9 @@ class _JaxProgram:
         jnp = self._jax.numpy
         keys = self._seed_keys(np.asarray(seeds, dtype=np.int64))
         n = np.asarray(noise, dtype=np.float32)
-        params = self._scheme.NoiseParams(jnp.asarray(n[:, 0]), jnp.asarray(n[:, 1]), jnp.asarray(n[:, 2]))
+        if n.ndim != 2 or n.shape[1] not in (3, 5):
+            raise ValueError(f"noise must be float32 [runs, 5] (or [runs, 3] without the controls), got {n.shape}")
+        params = self._scheme.NoiseParams(*(jnp.asarray(n[:, i]) for i in range(n.shape[1])))
         try:
             out = self._train(keys, params)
             score = np.asarray(self._score(out.params, keys), dtype=np.float64)
@@ -226,6 +235,8 @@ class _JaxProgram:
             "asrn_calibrated": np.asarray(state.fitted, dtype=bool),
             "asrn_noised": np.asarray(state.n_noised, dtype=np.int64),
             "asrn_noise_var_sum": np.asarray(state.noise_sq_sum, dtype=np.float64),
+            "noise_sq_by_action": np.asarray(out.noise_sq_by_action, dtype=np.float64),
+            "learned_by_action": np.asarray(out.learned_by_action, dtype=np.int64),
         }
 
 
@@ -246,7 +257,8 @@ def chunk_rows(
         boring = _curve(out["td_boring"][j], config.curve_points)
         interesting = _curve(out["td_interesting"][j], config.curve_points)
         score = float(out["score"][j])
-        numbers = tuple(float(x) for x in noise[j])
+        numbers = tuple(float(x) for x in noise[j]) + (0.0,) * (5 - len(noise[j]))
+        by_action = _by_action(out, j)
         rows.append(
             {
                 "seed": int(seeds[j % width]),
@@ -269,6 +281,9 @@ def chunk_rows(
                 "noise_asrn_scale": numbers[0],
                 "noise_uniform_sigma": numbers[1],
                 "noise_always_sigma": numbers[2],
+                "noise_inverted": numbers[3],
+                "noise_marked_only": numbers[4],
+                **by_action,
             }
         )
         curves.append(np.stack([boring, interesting]))
@@ -280,15 +295,30 @@ def run_chunk(
     config: JaxConsultantConfig,
     conditions: list[Condition],
     seeds: np.ndarray,
-    sigma: float | None,
+    matched: float | dict[str, Any] | None,
 ) -> tuple[list[dict[str, Any]], np.ndarray]:
     """Train every condition of ``conditions`` on every seed of ``seeds`` (no padding: the program's
-    batch is ``len(conditions) * len(seeds)``); returns :func:`chunk_rows`."""
+    batch is ``len(conditions) * len(seeds)``); returns :func:`chunk_rows`. ``matched``: what
+    :meth:`~.config.Condition.noise` takes (uniform-matched's sigma, or the matched-sigma record)."""
     seeds = np.asarray(seeds, dtype=np.int64)
-    numbers = [c.noise(config, sigma) for c in conditions]
+    numbers = [c.noise(config, matched) for c in conditions]
     noise = np.repeat(np.array(numbers, dtype=np.float32), len(seeds), axis=0)
     out = program.run(np.tile(seeds, len(conditions)), noise)
     return chunk_rows(out, config, conditions, seeds, noise)
+
+
+def _by_action(out: dict[str, np.ndarray], j: int) -> dict[str, Any]:
+    """Where run ``j``'s noise went: learned transitions and noise RMS per choice (nan: none learned)."""
+    if "learned_by_action" not in out:  # an engine that does not log it
+        return {
+            k: math.nan for k in ("learned_boring", "learned_interesting", "noise_rms_boring", "noise_rms_interesting")
+        }
+    learned, sq = np.asarray(out["learned_by_action"][j]), np.asarray(out["noise_sq_by_action"][j], dtype=np.float64)
+    row: dict[str, Any] = {}
+    for name, a in (("boring", BORING), ("interesting", INTERESTING)):
+        row[f"learned_{name}"] = int(learned[a])
+        row[f"noise_rms_{name}"] = math.sqrt(sq[a] / learned[a]) if learned[a] else math.nan
+    return row
 
 
 def _curve(x: Any, points: int) -> np.ndarray:

@@ -1,30 +1,36 @@
-"""The dose-response study (SPEC 10): is it the adaptivity of ASRN's noise, or its amount?
+"""The dose-response study: is it the adaptivity of ASRN's noise, or its amount?
 
 For each algorithm (DQN, PPO, at the SB3 engine's consultant settings) and each factor ``c`` in
-:data:`AMOUNTS`, two conditions add the same average noise to the rewards and differ only in its
-allocation:
+the amounts (default :data:`AMOUNTS`), conditions that add the same average noise to the rewards
+and differ only in its allocation:
 
 - ``asrn``: ASRN's noise times ``c``, ``Normal(r, (c N_b)^2)`` with ``b`` the bin of the update;
 - ``uniform``: one sigma for every reward, ``c * sigma_matched``, applied where and when ASRN
   applies its noise (after the same calibration), with ``sigma_matched`` the RMS of the noise ASRN
-  added at ``c = 1``, pooled over that algorithm's every seed (SPEC 7; recorded with its source in
-  ``DIR/<algo>/matched_sigma.json``).
+  added at ``c = 1``, pooled over that algorithm's every seed (recorded with its source in
+  ``DIR/<algo>/matched_sigma.json``);
+- the allocation controls (``--conditions``, DQN): ``inverted``, ASRN's per-bin noise in reverse
+  bin order (most noise where ``|TD|`` is largest), and ``oracle-boring``, one sigma on the boring
+  choice's learned transitions and none on the interesting choice's. Each is scaled to asrn's
+  pooled noise RMS at ``c = 1`` by a factor measured on a probe run of the same allocation on
+  every seed (recorded as ``factors`` in ``matched_sigma.json``; the probes are no rows).
 
-At ``c = 0`` both are the plain learner (``none``, noise numbers (0, 0, 0)): one run per seed,
-reported under both conditions. Every (condition, amount) runs the same seeds (common random
-numbers: a seed's runs share their environment and agent draws until the noise starts), so the
-asrn - uniform differences are paired over seeds.
+At ``c = 0`` every condition is the plain learner (``none``): one run per seed, reported under
+each condition. Every (condition, amount) runs the same seeds (common random numbers: a seed's
+runs share their environment and agent draws until the noise starts), so the differences are
+paired over seeds. Every run logs the noise RMS it put on each choice's rewards.
 
 ``asrn consultant --engine jax --dose-response [dqn ppo] --seeds 200 --out DIR`` writes::
 
     DIR/<algo>/manifest.json, DIR/<algo>/chunks/*   the finished chunks (resumable; asrn.jax.runner)
-    DIR/<algo>/matched_sigma.json                   sigma_matched and its source
+    DIR/<algo>/matched_sigma.json                   sigma_matched, the controls' factors, their source
     DIR/seeds.csv        one row per (algo, condition, amount, seed)
     DIR/run.json         every setting: the agent configs, scheme and env params, versions, sigma_matched
-    DIR/summary.json     per algo / condition / amount: success fraction (Wilson 95%), score IQM
-                         (stratified bootstrap), realised noise RMS; per algo / amount: asrn - uniform
-                         (paired bootstrap over seeds) and P(asrn > uniform)
-    DIR/summary.md       the same as a table
+    DIR/summary.json     per algo / condition / amount: success fraction (Wilson 95%), share of seeds
+                         scoring >= 0.99, score IQM (stratified bootstrap), realised noise RMS (all, and
+                         per choice); per algo: the paired comparisons (asrn against each other
+                         condition at each amount, each condition against none), Holm-adjusted
+    DIR/summary.md       the same as tables
     DIR/dose-response.png  success and score IQM against c, one column per algo
 
 With ``--compare SB3_DIR ...`` it also writes ``cross-check.md`` / ``cross-check.json``
@@ -41,6 +47,6 @@ chunks from the chunks on disk, computing nothing.
 Importing this package imports no JAX.
 """
 
-from asrn.experiments.dose_response.config import AMOUNTS, CONDITIONS, dose_phases
+from asrn.experiments.dose_response.config import AMOUNTS, CONDITIONS, DEFAULT_CONDITIONS, dose_phases
 
-__all__ = ["AMOUNTS", "CONDITIONS", "dose_phases"]
+__all__ = ["AMOUNTS", "CONDITIONS", "DEFAULT_CONDITIONS", "dose_phases"]

@@ -1,9 +1,10 @@
 """``asrn consultant --engine jax --dose-response [ALGO ...]``: the dose-response study's command line.
 
 The consultant's options that this study does not take (``--algo``, ``--variant``,
-``--noise-timing``, ``--sigma``, ``--steps``: it names its algorithms and runs its own conditions
-at the consultant's settings) are refused, not ignored; everything is checked before anything is
-created.
+``--noise-timing``, ``--steps``: it names its algorithms and runs its own conditions at the
+consultant's settings) are refused, not ignored; it takes ``--conditions``, ``--amounts``,
+``--sigma`` (the interesting choice's reward std: a trap for plain DQN at larger values) and
+``--loss`` (DQN's TD loss). Everything is checked before anything is created.
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ from typing import Any
 from asrn._io import UsageError
 from asrn._validate import check_int
 from asrn.experiments.consultant_jax.cli import check_out, cpu_flags, refuse_options, seeds_from_args
-from asrn.experiments.dose_response.config import ALGOS, check_algos
+from asrn.experiments.dose_response.config import ALGOS, AMOUNTS, check_algos, check_amounts, check_conditions
 
-REFUSED = ("algo", "variant", "noise_timing", "sigma", "steps")
-RUN_OPTIONS = ("seeds", "seed_start", "chunk", "smoke")
+REFUSED = ("algo", "variant", "noise_timing", "steps")
+RUN_OPTIONS = ("seeds", "seed_start", "chunk", "smoke", "conditions", "amounts", "sigma", "loss")
 
 
 def main(args: Any) -> int:
@@ -42,6 +43,14 @@ def main(args: Any) -> int:
     else:
         seeds, start = seeds_from_args(args)
         chunk = check_int("--chunk", 50 if args.chunk is None else args.chunk, minimum=1)
+    conditions = check_conditions(getattr(args, "conditions", None))
+    amounts = check_amounts(AMOUNTS if getattr(args, "amounts", None) is None else args.amounts)
+    loss = getattr(args, "loss", None) or "huber"
+    if loss != "huber" and "ppo" in algos:
+        raise UsageError(f"--loss {loss}: a setting of DQN; run PPO without it (--dose-response dqn)")
+    sigma = getattr(args, "sigma", None)
+    if sigma is not None and not (sigma >= 0 and sigma < float("inf")):
+        raise UsageError(f"--sigma must be a finite number >= 0, got {sigma}")
     require_jax("the dose-response study")
     cpu_flags()
     from asrn.experiments.dose_response.crosscheck import cross_markdown
@@ -50,7 +59,8 @@ def main(args: Any) -> int:
 
     summary = run_dose_response(
         out, algos, seeds, start, chunk, bool(args.smoke), args.force, not args.no_progress,
-        compare=args.compare or (), report_only=report_only,
+        compare=args.compare or (), report_only=report_only, amounts=amounts, conditions=conditions,
+        sigma=sigma, loss=loss,
     )  # fmt: skip
     print(summary_markdown(summary))
     if "cross_check" in summary:

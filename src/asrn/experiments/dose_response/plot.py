@@ -7,7 +7,15 @@ from typing import Any
 
 import numpy as np
 
-from asrn.experiments.dose_response.config import CONDITIONS
+from asrn.experiments.dose_response.config import DEFAULT_CONDITIONS
+
+COLOURS = {"asrn": "tab:red", "uniform": "tab:blue", "inverted": "tab:green", "oracle-boring": "tab:purple"}
+NAMES = {
+    "asrn": "asrn: c N_b",
+    "uniform": "uniform: c sigma_matched",
+    "inverted": "inverted: c N_(B-1-b), matched",
+    "oracle-boring": "oracle-boring: boring choice only, matched",
+}
 
 
 def plot_dose(summary: dict[str, Any]) -> Any:
@@ -16,29 +24,35 @@ def plot_dose(summary: dict[str, Any]) -> Any:
     plt = _pyplot()
     algos = list(summary["algos"])
     fig, axes = plt.subplots(2, len(algos), figsize=(5.2 * len(algos), 6.4), squeeze=False, sharex=True)
-    colours = {"asrn": "tab:red", "uniform": "tab:blue"}
-    offsets = {"asrn": -0.06, "uniform": 0.06}
+    conditions = list(summary.get("conditions") or DEFAULT_CONDITIONS)
+    offsets = {c: 0.12 * (i - (len(conditions) - 1) / 2) for i, c in enumerate(conditions)}
     for j, algo in enumerate(algos):
         s = summary["algos"][algo]
         for i, (metric, label) in enumerate((("success_fraction", "success fraction [95% Wilson]"),
                                              ("score_iqm", "score IQM [95% bootstrap]"))):  # fmt: skip
             ax = axes[i][j]
-            for cond in CONDITIONS:
+            for cond in conditions:
                 cells = s["conditions"][cond]
                 keys = list(cells)
                 x = np.arange(len(keys)) + offsets[cond]
                 v = np.array([cells[k][metric]["value"] for k in keys])
                 lo = v - np.array([cells[k][metric]["low"] for k in keys])
                 hi = np.array([cells[k][metric]["high"] for k in keys]) - v
-                name = "asrn: c N_b" if cond == "asrn" else "uniform: c sigma_matched"
-                ax.errorbar(x, v, yerr=[lo, hi], fmt="o-", color=colours[cond], capsize=3, label=name, markersize=4)
+                ax.errorbar(
+                    x, v, yerr=[lo, hi], fmt="o-", color=COLOURS[cond], capsize=3, label=NAMES[cond], markersize=4
+                )
                 ax.set_xticks(np.arange(len(keys)), keys)
             ax.axhline(0.5, color="0.7", linestyle=":", linewidth=1)
             ax.set_ylim(-0.03, 1.03)
             ax.set_ylabel(label, fontsize=9)
             if i == 0:
                 n = next(iter(s["conditions"]["asrn"].values()))["n_seeds"]
-                ax.set_title(f"{algo.upper()}: {n} seeds per point, sigma_matched {s['sigma_matched']:.2f}", fontsize=9)
+                ax.set_title(
+                    f"{algo.upper()} (interesting sigma {s.get('sigma_interesting', 10.0):g}, "
+                    f"{s.get('loss', 'huber')}):"
+                    f" {n} seeds per point, sigma_matched {s['sigma_matched']:.2f}",
+                    fontsize=9,
+                )
             else:
                 ax.set_xlabel("amount of noise c")
         axes[0][j].legend(fontsize=8, loc="lower left")

@@ -1,7 +1,9 @@
 """The dose-response study's statistics, from ``seeds.csv`` and ``run.json`` alone: per algorithm,
-condition and amount the success fraction (Wilson 95%), the score's IQM (stratified bootstrap) and
-the realised noise RMS; per algorithm and amount asrn - uniform (a paired bootstrap over seeds) and
-P(asrn > uniform)."""
+condition and amount the success fraction (Wilson 95%), the score's IQM (stratified bootstrap), the
+share of seeds scoring at least 0.99, the realised noise RMS overall and on each choice; per
+algorithm and amount the paired comparisons of :func:`comparisons` (paired over seeds: Newcombe's
+interval and McNemar's test for success, Holm-adjusted over the study's family, the paired
+probability of improvement of the scores)."""
 
 from __future__ import annotations
 
@@ -12,7 +14,16 @@ from typing import Any
 
 import numpy as np
 
-from asrn.experiments.dose_response.config import CONDITIONS, N_RESAMPLES, POI_RESAMPLES, SUCCESS
+from asrn.experiments.dose_response.config import (
+    DEFAULT_CONDITIONS,
+    N_RESAMPLES,
+    POI_RESAMPLES,
+    SHARE_THRESHOLD,
+    SUCCESS,
+)
+
+ALPHA = 0.05
+"""The level of the family's Holm-adjusted tests."""
 
 
 def read_table(path: str | os.PathLike[str]) -> list[dict[str, str]]:
@@ -21,7 +32,7 @@ def read_table(path: str | os.PathLike[str]) -> list[dict[str, str]]:
 
 
 def _cell(rows: list[dict[str, str]]) -> dict[str, Any]:
-    from asrn.stats import stratified_bootstrap_ci, wilson_interval
+    from asrn.stats import share_at_least, stratified_bootstrap_ci, wilson_interval
 
     scores = np.array([float(r["score"]) for r in rows])
     wins = int(sum(r["success"] == "True" for r in rows))
@@ -34,9 +45,39 @@ def _cell(rows: list[dict[str, str]]) -> dict[str, Any]:
         "score_iqm": stratified_bootstrap_ci(scores.reshape(-1, 1), n_resamples=N_RESAMPLES).to_dict(),
         "score_mean": float(scores.mean()),
         "noise_rms": math.sqrt(var / noised) if noised else 0.0,
+        "noise_rms_learned": _rms_learned(rows, var),
         "td_boring_final_mean": _mean(rows, "td_boring_final"),
         "td_interesting_final_mean": _mean(rows, "td_interesting_final"),
+        "share": share_at_least(scores, SHARE_THRESHOLD).to_dict(),
+        "noise_rms_boring": _pooled_rms(rows, "boring"),
+        "noise_rms_interesting": _pooled_rms(rows, "interesting"),
     }
+
+
+def _rms_learned(rows: list[dict[str, str]], var: float) -> float:
+    """The noise std's RMS over every learned transition, noised or not (nan: not logged): what
+    the allocation controls are matched on."""
+    n = 0
+    for r in rows:
+        for choice in ("boring", "interesting"):
+            k = r.get(f"learned_{choice}")
+            if k in (None, "", "nan"):
+                return math.nan
+            n += int(float(k))
+    return math.sqrt(var / n) if n else math.nan
+
+
+def _pooled_rms(rows: list[dict[str, str]], choice: str) -> float:
+    """The noise RMS on one choice's learned transitions, pooled over the seeds (nan: not logged)."""
+    sq, n = 0.0, 0
+    for r in rows:
+        learned, rms = r.get(f"learned_{choice}"), r.get(f"noise_rms_{choice}")
+        if learned in (None, "", "nan") or rms in (None, "", "nan"):  # older chunks: not logged
+            return math.nan
+        k = int(float(learned))
+        if k:
+            sq, n = sq + float(rms) ** 2 * k, n + k
+    return math.sqrt(sq / n) if n else math.nan
 
 
 def _mean(rows: list[dict[str, str]], key: str) -> float:
@@ -63,102 +104,200 @@ def paired_difference(a: np.ndarray, b: np.ndarray, statistic: Any, n_resamples:
     return Estimate(float(statistic(a) - statistic(b)), float(low), float(high), "paired-bootstrap-percentile")
 
 
-def _difference(asrn: list[dict[str, str]], uniform: list[dict[str, str]]) -> dict[str, Any]:
-    from asrn.stats import iqm, probability_of_improvement
-
-    a = {int(r["seed"]): r for r in asrn}
-    u = {int(r["seed"]): r for r in uniform}
-    common = sorted(set(a) & set(u))
+def _paired(rows_x: list[dict[str, str]], rows_y: list[dict[str, str]]) -> tuple[np.ndarray, ...] | None:
+    x = {int(r["seed"]): r for r in rows_x}
+    y = {int(r["seed"]): r for r in rows_y}
+    common = sorted(set(x) & set(y))
     if not common:
+        return None
+    sx = np.array([float(x[s]["score"]) for s in common])
+    sy = np.array([float(y[s]["score"]) for s in common])
+    wx = np.array([x[s]["success"] == "True" for s in common])
+    wy = np.array([y[s]["success"] == "True" for s in common])
+    return sx, sy, wx, wy
+
+
+def _comparison(rows_x: list[dict[str, str]], rows_y: list[dict[str, str]]) -> dict[str, Any]:
+    """``x`` against ``y`` on the seeds both ran (pairs): the paired success difference (Newcombe's
+    interval) and McNemar's exact p, the power's detectable difference from the observed
+    discordance, the paired probability of improvement of the scores (ties half), the paired
+    bootstrap of the score IQM's difference, and the paired share of seeds at >= SHARE_THRESHOLD."""
+    from asrn.stats import (
+        iqm,
+        mcnemar_test,
+        newcombe_paired_difference,
+        paired_detectable_difference,
+        paired_probability_of_improvement,
+        paired_share_at_least,
+    )
+
+    pairs = _paired(rows_x, rows_y)
+    if pairs is None:
         return {}
-    sa = np.array([float(a[s]["score"]) for s in common])
-    su = np.array([float(u[s]["score"]) for s in common])
-    wa = np.array([a[s]["success"] == "True" for s in common], dtype=np.float64)
-    wu = np.array([u[s]["success"] == "True" for s in common], dtype=np.float64)
-    success = paired_difference(wa, wu, np.mean)
-    score = paired_difference(sa, su, iqm)
+    sx, sy, wx, wy = pairs
+    share = paired_share_at_least(sx, sy, SHARE_THRESHOLD, n_resamples=POI_RESAMPLES)
     return {
-        "n_pairs": len(common),
-        "success_fraction": success.to_dict(),
-        "score_iqm": score.to_dict(),
-        "probability_of_improvement": probability_of_improvement(
-            sa, su, n_resamples=POI_RESAMPLES, batch=100
-        ).to_dict(),
-        "verdict": _verdict(success.to_dict(), "success"),
-        "score_verdict": _verdict(score.to_dict(), "score IQM"),
+        "n_pairs": int(sx.size),
+        "discordant": [int(np.sum(wx & ~wy)), int(np.sum(~wx & wy))],
+        "success_fraction": newcombe_paired_difference(wx, wy).to_dict(),
+        "p_value": mcnemar_test(wx, wy),
+        "detectable_difference": paired_detectable_difference(wx, wy),
+        "score_iqm": paired_difference(sx, sy, iqm).to_dict(),
+        "probability_of_improvement": paired_probability_of_improvement(sx, sy, n_resamples=POI_RESAMPLES).to_dict(),
+        "share": {
+            "threshold": SHARE_THRESHOLD,
+            "x": share.x.to_dict(),
+            "y": share.y.to_dict(),
+            "difference": share.difference.to_dict(),
+            "p_value": share.p_value,
+        },
     }
 
 
-def _verdict(d: dict[str, Any], what: str) -> str:
-    if d["low"] > 0:
-        return f"asrn higher {what}"
-    if d["high"] < 0:
-        return f"uniform higher {what}"
-    return f"no resolved {what} difference"
+def _verdict(d: dict[str, Any], x: str, y: str) -> str:
+    """The success verdict read off the Holm-adjusted McNemar p and the sign of the difference."""
+    if d["p_holm"] < ALPHA:
+        return f"{x} higher success" if d["success_fraction"]["value"] > 0 else f"{y} higher success"
+    return "no resolved success difference"
+
+
+def _share_verdict(d: dict[str, Any], x: str, y: str) -> str:
+    share = d["share"]
+    if share["p_holm"] < ALPHA:
+        return f"{x} more >= {share['threshold']:g}" if share["difference"]["value"] > 0 else f"{y} more"
+    return "no resolved difference"
+
+
+def comparisons(conditions: list[str], amounts: list[float]) -> list[tuple[str, str, float]]:
+    """The family of one algorithm: at every amount c > 0, asrn against each other condition, and
+    every condition against no noise (c = 0, where it is the plain learner)."""
+    out = []
+    for c in amounts:
+        if c == 0.0:
+            continue
+        out += [("asrn", other, c) for other in conditions if other != "asrn"]
+        if 0.0 in amounts:
+            out += [(cond, "none", c) for cond in conditions]
+    return out
 
 
 def summarise(table: list[dict[str, str]], record: dict[str, Any]) -> dict[str, Any]:
     """``summary.json`` from the rows of ``seeds.csv`` and ``run.json``."""
+    from asrn.stats import holm_adjust
+
+    conditions = list(record.get("conditions") or DEFAULT_CONDITIONS)
     out: dict[str, Any] = {
-        "experiment": "dose-response: ASRN c * N_b against uniform c * sigma_matched (SPEC 10)",
+        "experiment": "dose-response: ASRN c * N_b against other allocations of the same noise RMS",
         "success": SUCCESS,
         "score": "per seed: fraction of fresh observations on which the final greedy policy picks the "
         "interesting choice",
-        "intervals": "95%: Wilson (success fraction), stratified bootstrap (score IQM), paired bootstrap over "
-        "seeds (asrn - uniform), stratified bootstrap with 2000 resamples (probability of improvement)",
+        "intervals": "95%: Wilson (success fraction, share), stratified bootstrap (score IQM); paired over seeds: "
+        "Newcombe's square-and-add interval (success difference), a percentile bootstrap of pairs (score IQM "
+        f"difference, probability of improvement with ties half, {POI_RESAMPLES} resamples)",
+        "tests": "McNemar's exact test on the discordant pairs (success; share of scores >= "
+        f"{SHARE_THRESHOLD:g}), Holm-adjusted over the study's whole family; a verdict needs an adjusted "
+        f"p < {ALPHA:g}. Detectable difference: the smallest true success difference McNemar's test detects "
+        "at level 0.05 with power 0.8, given the pairs and their observed discordance",
         "amounts": record["amounts"],
+        "conditions": conditions,
         "algos": {},
     }
+    family: list[dict[str, Any]] = []
     for algo in record["algos"]:
         mine = [r for r in table if r["algo"] == algo]
-        cells: dict[str, dict[str, Any]] = {c: {} for c in CONDITIONS}
-        diffs: dict[str, Any] = {}
-        for c in record["amounts"]:
-            key = f"{c:g}"
-            by = {cond: [r for r in mine if r["condition"] == cond and float(r["amount"]) == c] for cond in CONDITIONS}
-            for cond, rows in by.items():
+
+        def cell_rows(cond: str, c: float, mine: list[dict[str, str]] = mine) -> list[dict[str, str]]:
+            return [r for r in mine if r["condition"] == cond and float(r["amount"]) == c]
+
+        cells: dict[str, dict[str, Any]] = {c: {} for c in conditions}
+        for cond in conditions:
+            for c in record["amounts"]:
+                rows = cell_rows(cond, c)
                 if rows:
-                    cells[cond][key] = _cell(rows)
-            if by["asrn"] and by["uniform"]:
-                diffs[key] = _difference(by["asrn"], by["uniform"])
+                    cells[cond][f"{c:g}"] = _cell(rows)
+        compared: list[dict[str, Any]] = []
+        for x, y, c in comparisons(conditions, record["amounts"]):
+            rx, ry = cell_rows(x, c), cell_rows(conditions[0], 0.0) if y == "none" else cell_rows(y, c)
+            d = _comparison(rx, ry) if rx and ry else {}
+            if d:
+                compared.append({"x": x, "y": y, "amount": c, **d})
+        family += compared
         matched = record["algos"][algo].get("matched_sigma") or {}
+        config = record["algos"][algo]["config"]
         out["algos"][algo] = {
             "sigma_matched": matched.get("matched_sigma"),
-            "steps": record["algos"][algo]["config"]["steps"],
+            "factors": matched.get("factors") or {},
+            "steps": config["steps"],
+            "sigma_interesting": config.get("sigma_interesting", 10.0),
+            "loss": config.get("loss", "huber"),
             "conditions": cells,
-            "asrn_minus_uniform": diffs,
+            "comparisons": compared,
         }
+    p = np.array([[d["p_value"], d["share"]["p_value"]] for d in family], dtype=np.float64).reshape(-1)
+    adjusted = holm_adjust(p) if p.size else p
+    for i, d in enumerate(family):
+        d["p_holm"] = float(adjusted[2 * i])
+        d["share"]["p_holm"] = float(adjusted[2 * i + 1])
+        d["verdict"] = _verdict(d, d["x"], d["y"])
+        d["share_verdict"] = _share_verdict(d, d["x"], d["y"])
+    out["family_size"] = int(p.size)
     return out
+
+
+def _p(p: float) -> str:
+    return f"{p:.2g}" if p < 0.01 else f"{p:.3f}"
 
 
 def summary_markdown(summary: dict[str, Any]) -> str:
     from asrn.stats import format_estimate
 
     lines = [
-        "# Dose-response: success against the amount of noise",
+        "# Dose-response: success against the amount and the allocation of noise",
         "",
-        f"Success: {summary['success']}. Intervals: {summary['intervals']}.",
+        f"Success: {summary['success']}. Intervals: {summary['intervals']}. Tests: {summary['tests']}; "
+        f"the family holds {summary.get('family_size', 0)} tests.",
         "",
     ]
+    conditions = summary.get("conditions") or list(DEFAULT_CONDITIONS)
     for algo, s in summary["algos"].items():
         sigma = s["sigma_matched"]
         shown = "n/a" if sigma is None else f"{sigma:.3f}"
-        lines += [f"## {algo.upper()} ({s['steps']} steps; sigma_matched = {shown})", ""]
+        factors = "".join(f"; {k} scale {v:.3f}" for k, v in (s.get("factors") or {}).items())
         lines += [
-            "| c | asrn success | uniform success | asrn - uniform | asrn score IQM | uniform score IQM "
-            "| P(asrn > uniform) | noise RMS asrn / uniform | seeds |",
+            f"## {algo.upper()} ({s['steps']} steps, interesting sigma {s.get('sigma_interesting', 10.0):g}, "
+            f"{s.get('loss', 'huber')} loss; sigma_matched = {shown}{factors})",
+            "",
+            f"| condition | c | success | score IQM | share >= {SHARE_THRESHOLD:g} | noise RMS per noised / "
+            "per learned reward | realised RMS on boring / interesting | seeds |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for cond in conditions:
+            for key, a in s["conditions"].get(cond, {}).items():
+                lines.append(
+                    f"| {cond} | {key} | {format_estimate(a['success_fraction'])} | {format_estimate(a['score_iqm'])} "
+                    f"| {format_estimate(a['share'])} | {a['noise_rms']:.2f} / {_num(a.get('noise_rms_learned'))} "
+                    f"| {_num(a.get('noise_rms_boring'))} / {_num(a.get('noise_rms_interesting'))} | {a['n_seeds']} |"
+                )
+        lines += [
+            "",
+            "| c | x - y | success difference | discordant x / y | McNemar p (Holm) | detectable | "
+            f"P(x > y), paired | share >= {SHARE_THRESHOLD:g} difference (Holm p) | verdict |",
             "|---|---|---|---|---|---|---|---|---|",
         ]
-        for key, d in s["asrn_minus_uniform"].items():
-            a, u = s["conditions"]["asrn"][key], s["conditions"]["uniform"][key]
+        for d in s["comparisons"]:
+            share = d["share"]
             lines.append(
-                f"| {key} | {format_estimate(a['success_fraction'])} | {format_estimate(u['success_fraction'])} "
-                f"| {format_estimate(d['success_fraction'])} | {format_estimate(a['score_iqm'])} "
-                f"| {format_estimate(u['score_iqm'])} | {format_estimate(d['probability_of_improvement'])} "
-                f"| {a['noise_rms']:.2f} / {u['noise_rms']:.2f} | {a['n_seeds']} |"
+                f"| {d['amount']:g} | {d['x']} - {d['y']} | {format_estimate(d['success_fraction'])} "
+                f"| {d['discordant'][0]} / {d['discordant'][1]} | {_p(d['p_value'])} ({_p(d['p_holm'])}) "
+                f"| {_num(d['detectable_difference'])} | {format_estimate(d['probability_of_improvement'])} "
+                f"| {format_estimate(share['difference'])} ({_p(share['p_holm'])}) | {d['verdict']} |"
             )
         lines.append("")
     return "\n".join(lines)
 
 
-__all__ = ["paired_difference", "read_table", "summarise", "summary_markdown"]
+def _num(x: Any) -> str:
+    return "n/a" if x is None or not math.isfinite(float(x)) else f"{float(x):.2f}"
+
+
+__all__ = ["comparisons", "paired_difference", "read_table", "summarise", "summary_markdown"]

@@ -32,13 +32,16 @@ from asrn.experiments.dose_response.config import (
     AMOUNTS,
     COLUMNS,
     CROSS_OUTPUTS,
+    DEFAULT_CONDITIONS,
     OUTPUTS,
     check_algos,
     check_amounts,
+    check_conditions,
     dose_phases,
     dose_rows,
     matched_file,
     phase_amounts,
+    phase_conditions,
 )
 from asrn.experiments.dose_response.crosscheck import cross_check, cross_markdown, read_sb3
 from asrn.experiments.dose_response.plot import plot_dose
@@ -61,8 +64,15 @@ def run_dose_response(
     compare: Sequence[str | os.PathLike[str]] = (),
     steps: int = 0,
     report_only: bool = False,
+    conditions: Sequence[str] = DEFAULT_CONDITIONS,
+    sigma: float | None = None,
+    loss: str = "huber",
 ) -> dict[str, Any]:
-    """Run (or resume) the study into ``out`` and write its files; returns the summary."""
+    """Run (or resume) the study into ``out`` and write its files; returns the summary.
+
+    ``conditions``: the allocations compared at each amount (:data:`~.config.CONDITIONS`; asrn
+    among them); ``sigma``: the interesting choice's reward std (``None``: the consultant's 10);
+    ``loss``: DQN's TD loss (``"huber"`` or ``"mse"``; PPO takes only the default)."""
     path = Path(out.path if isinstance(out, OutputDir) else out)
     if not os.fspath(out.path if isinstance(out, OutputDir) else out).strip():
         raise UsageError("--out: empty path; name the folder to write into")
@@ -71,6 +81,17 @@ def run_dose_response(
     if report_only:
         return _report_only(path, algos, sb3, force, progress)
     amounts = check_amounts(amounts)
+    conditions = check_conditions(conditions)
+    if loss != "huber" and "ppo" in algos:
+        raise UsageError(f"--loss {loss}: a setting of DQN; run PPO without it (--dose-response dqn)")
+    env = {} if sigma is None else {"sigma_interesting": sigma}
+    try:
+        configs = {
+            algo: JaxConsultantConfig(algo=algo, smoke=smoke, chunk=chunk, steps=steps, loss=loss, **env)
+            for algo in algos
+        }
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     from asrn.experiments.consultant_jax.engine import JaxEngine
 
     engine = JaxEngine() if engine is None else engine
@@ -78,8 +99,8 @@ def run_dose_response(
         algo: PhasedStudy(
             path,
             algo,
-            JaxConsultantConfig(algo=algo, smoke=smoke, chunk=chunk, steps=steps),
-            dose_phases(amounts),
+            configs[algo],
+            dose_phases(amounts, conditions),
             seeds,
             seed_start,
             engine,
@@ -105,11 +126,11 @@ def run_dose_response(
         outdir.claim(*_outputs(bool(sb3)))
         own = OutputDir(path, force=True)  # the studies' own files, checked above
         own.claim(*(matched_file(a) for a in algos))
-        record = _record(amounts, seeds, seed_start)
+        record = _record(amounts, seeds, seed_start, conditions)
         rows: list[dict[str, Any]] = []
         for algo, study in studies.items():
             done = study.run(own, progress)
-            rows += dose_rows(done.rows, algo, amounts)
+            rows += dose_rows(done.rows, algo, amounts, conditions)
             record["algos"][algo] = _algo_record(study, done)
             record["chunks"][algo] = study.store.digest
         return _write(outdir, rows, record, sb3)
@@ -129,11 +150,12 @@ def _open(path: Path, compare: bool, replace: bool) -> OutputDir:
     return OutputDir(path, force=replace)
 
 
-def _record(amounts: list[float], seeds: int, start: int) -> dict[str, Any]:
+def _record(amounts: list[float], seeds: int, start: int, conditions: Sequence[str]) -> dict[str, Any]:
     return {
         "experiment": "dose-response",
         "engine": "jax",
         "amounts": amounts,
+        "conditions": list(conditions),
         "algos": {},
         "seeds": {"start": start, "count": seeds},
         "chunks": {},
@@ -176,6 +198,9 @@ def _report_only(path: Path, algos: list[str], sb3: list[Any], force: bool, prog
     amounts = [phase_amounts(study.phases) for _, study, _ in found]
     if any(a != amounts[0] for a in amounts):
         raise UsageError("the algorithms' studies in --out have different amounts; report them apart")
+    conditions = [phase_conditions(study.phases) for _, study, _ in found]
+    if any(c != conditions[0] for c in conditions):
+        raise UsageError("the algorithms' studies in --out have different conditions; report them apart")
     seeds = {(study.seeds, study.seed_start) for _, study, _ in found}
     if len(seeds) != 1:
         raise UsageError("the algorithms' studies in --out have different seeds; report them apart")
@@ -184,10 +209,10 @@ def _report_only(path: Path, algos: list[str], sb3: list[Any], force: bool, prog
     outdir = _open(path, bool(sb3), replace)
     with locked_dir(outdir.path, command=COMMAND + " --report-only"):
         outdir.claim(*_outputs(bool(sb3)))
-        record = _record(amounts[0], count, start)
+        record = _record(amounts[0], count, start, conditions[0])
         rows: list[dict[str, Any]] = []
         for algo, study, done in found:
-            rows += dose_rows(done.rows, algo, amounts[0])
+            rows += dose_rows(done.rows, algo, amounts[0], conditions[0])
             record["algos"][algo] = _algo_record(study, done)
             record["chunks"][algo] = study.store.digest if study.store.version == 2 else None
         return _write(outdir, rows, record, sb3)
