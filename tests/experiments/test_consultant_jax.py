@@ -400,6 +400,17 @@ def test_the_allocation_controls_are_scaled_to_asrns_noise_rms_from_their_probes
     assert "Holm" in (out / "summary.md").read_text()
 
 
+def test_the_dose_response_runs_the_deep_bandit_it_is_given(tmp_path):
+    out = tmp_path / "trap"
+    summary = run_dose_response(out, ["dqn"], seeds=2, chunk=2, smoke=True, engine=FakeEngine(), progress=False,
+                                amounts=(0.0, 1.0), sigma=40.0, mu_boring=0.5, loss="mse")  # fmt: skip
+    s = summary["algos"]["dqn"]
+    assert (s["sigma_interesting"], s["mu_boring"], s["loss"]) == (40.0, 0.5, "mse")
+    config = json.loads((out / "run.json").read_text())["algos"]["dqn"]["config"]
+    assert (config["sigma_interesting"], config["mu_boring"], config["loss"]) == (40.0, 0.5, "mse")
+    assert "boring reward 0.5, interesting sigma 40, mse loss" in (out / "summary.md").read_text()
+
+
 def test_the_dose_response_options_are_refused_outside_it_and_bad_ones_by_name(tmp_path, capsys):
     from asrn.cli import main
 

@@ -44,6 +44,13 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (an interrupted run resumes from it)")
     p.add_argument("--sigma", type=float, default=None, help="interesting reward std (default 10; 0: the sanity check)")
+    p.add_argument(
+        "--mu-boring",
+        type=float,
+        default=None,
+        metavar="MU",
+        help="boring reward (default 0; nearer the interesting mean 1, a deeper trap for plain DQN)",
+    )
     p.add_argument("--steps", type=int, default=None, help="training steps per run (default: the algorithm's)")
     p.add_argument(
         "--noise-timing", choices=("replay", "store"), default=None, help="ASRN noise timing (default replay)"
@@ -91,6 +98,8 @@ def config_from_args(args: argparse.Namespace) -> ConsultantConfig:
     overrides["noise_timing"] = args.noise_timing or "replay"
     if args.sigma is not None:
         overrides["sigma_interesting"] = args.sigma
+    if getattr(args, "mu_boring", None) is not None:
+        overrides["mu_boring"] = args.mu_boring
     if args.steps is not None:
         overrides["steps"] = check_int("--steps", args.steps, minimum=1)
     return ConsultantConfig(**overrides)

@@ -18,7 +18,18 @@ from asrn.experiments.consultant_jax.config import JaxConsultantConfig, check_se
 
 DEFAULT_VARIANTS = ("none", "uniform", "asrn")
 DEFAULT_SEEDS = 20
-RUN_OPTIONS = ("algo", "variant", "seeds", "seed_start", "sigma", "steps", "noise_timing", "chunk", "smoke")
+RUN_OPTIONS = (
+    "algo",
+    "variant",
+    "seeds",
+    "seed_start",
+    "sigma",
+    "mu_boring",
+    "steps",
+    "noise_timing",
+    "chunk",
+    "smoke",
+)
 """What shapes a run: options ``--report-only`` refuses (the chunks' manifest says what they are)."""
 
 
@@ -52,6 +63,8 @@ def config_from_args(args: Any) -> JaxConsultantConfig:
     overrides["noise_timing"] = getattr(args, "noise_timing", None) or "replay"
     if getattr(args, "sigma", None) is not None:
         overrides["sigma_interesting"] = args.sigma
+    if getattr(args, "mu_boring", None) is not None:
+        overrides["mu_boring"] = args.mu_boring
     if getattr(args, "steps", None) is not None:
         overrides["steps"] = check_int("--steps", args.steps, minimum=1)
     if getattr(args, "chunk", None) is not None:

@@ -3,12 +3,14 @@
 The consultant's options that this study does not take (``--algo``, ``--variant``,
 ``--noise-timing``, ``--steps``: it names its algorithms and runs its own conditions at the
 consultant's settings) are refused, not ignored; it takes ``--conditions``, ``--amounts``,
-``--sigma`` (the interesting choice's reward std: a trap for plain DQN at larger values) and
+``--sigma`` (the interesting choice's reward std) and ``--mu-boring`` (the boring choice's reward:
+together, a trap for plain DQN at larger values), and
 ``--loss`` (DQN's TD loss). Everything is checked before anything is created.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -19,7 +21,7 @@ from asrn.experiments.consultant_jax.cli import check_out, cpu_flags, refuse_opt
 from asrn.experiments.dose_response.config import ALGOS, AMOUNTS, check_algos, check_amounts, check_conditions
 
 REFUSED = ("algo", "variant", "noise_timing", "steps")
-RUN_OPTIONS = ("seeds", "seed_start", "chunk", "smoke", "conditions", "amounts", "sigma", "loss")
+RUN_OPTIONS = ("seeds", "seed_start", "chunk", "smoke", "conditions", "amounts", "sigma", "mu_boring", "loss")
 
 
 def main(args: Any) -> int:
@@ -51,6 +53,9 @@ def main(args: Any) -> int:
     sigma = getattr(args, "sigma", None)
     if sigma is not None and not (sigma >= 0 and sigma < float("inf")):
         raise UsageError(f"--sigma must be a finite number >= 0, got {sigma}")
+    mu_boring = getattr(args, "mu_boring", None)
+    if mu_boring is not None and not math.isfinite(mu_boring):
+        raise UsageError(f"--mu-boring must be a finite number, got {mu_boring}")
     require_jax("the dose-response study")
     cpu_flags()
     from asrn.experiments.dose_response.crosscheck import cross_markdown
@@ -60,7 +65,7 @@ def main(args: Any) -> int:
     summary = run_dose_response(
         out, algos, seeds, start, chunk, bool(args.smoke), args.force, not args.no_progress,
         compare=args.compare or (), report_only=report_only, amounts=amounts, conditions=conditions,
-        sigma=sigma, loss=loss,
+        sigma=sigma, mu_boring=mu_boring, loss=loss,
     )  # fmt: skip
     print(summary_markdown(summary))
     if "cross_check" in summary:

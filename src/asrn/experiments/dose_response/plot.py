@@ -48,7 +48,8 @@ def plot_dose(summary: dict[str, Any]) -> Any:
             if i == 0:
                 n = next(iter(s["conditions"]["asrn"].values()))["n_seeds"]
                 ax.set_title(
-                    f"{algo.upper()} (interesting sigma {s.get('sigma_interesting', 10.0):g}, "
+                    f"{algo.upper()} (boring {s.get('mu_boring', 0.0):g}, interesting sigma "
+                    f"{s.get('sigma_interesting', 10.0):g}, "
                     f"{s.get('loss', 'huber')}):"
                     f" {n} seeds per point, sigma_matched {s['sigma_matched']:.2f}",
                     fontsize=9,

@@ -229,6 +229,7 @@ def summarise(table: list[dict[str, str]], record: dict[str, Any]) -> dict[str, 
             "factors": matched.get("factors") or {},
             "steps": config["steps"],
             "sigma_interesting": config.get("sigma_interesting", 10.0),
+            "mu_boring": config.get("mu_boring", 0.0),
             "loss": config.get("loss", "huber"),
             "conditions": cells,
             "comparisons": compared,
@@ -264,7 +265,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         shown = "n/a" if sigma is None else f"{sigma:.3f}"
         factors = "".join(f"; {k} scale {v:.3f}" for k, v in (s.get("factors") or {}).items())
         lines += [
-            f"## {algo.upper()} ({s['steps']} steps, interesting sigma {s.get('sigma_interesting', 10.0):g}, "
+            f"## {algo.upper()} ({s['steps']} steps, boring reward {s.get('mu_boring', 0.0):g}, "
+            f"interesting sigma {s.get('sigma_interesting', 10.0):g}, "
             f"{s.get('loss', 'huber')} loss; sigma_matched = {shown}{factors})",
             "",
             f"| condition | c | success | score IQM | share >= {SHARE_THRESHOLD:g} | noise RMS per noised / "

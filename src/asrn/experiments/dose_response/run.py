@@ -67,11 +67,13 @@ def run_dose_response(
     conditions: Sequence[str] = DEFAULT_CONDITIONS,
     sigma: float | None = None,
     loss: str = "huber",
+    mu_boring: float | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the study into ``out`` and write its files; returns the summary.
 
     ``conditions``: the allocations compared at each amount (:data:`~.config.CONDITIONS`; asrn
     among them); ``sigma``: the interesting choice's reward std (``None``: the consultant's 10);
+    ``mu_boring``: the boring choice's reward (``None``: the consultant's 0);
     ``loss``: DQN's TD loss (``"huber"`` or ``"mse"``; PPO takes only the default)."""
     path = Path(out.path if isinstance(out, OutputDir) else out)
     if not os.fspath(out.path if isinstance(out, OutputDir) else out).strip():
@@ -85,6 +87,8 @@ def run_dose_response(
     if loss != "huber" and "ppo" in algos:
         raise UsageError(f"--loss {loss}: a setting of DQN; run PPO without it (--dose-response dqn)")
     env = {} if sigma is None else {"sigma_interesting": sigma}
+    if mu_boring is not None:
+        env["mu_boring"] = mu_boring
     try:
         configs = {
             algo: JaxConsultantConfig(algo=algo, smoke=smoke, chunk=chunk, steps=steps, loss=loss, **env)
