@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import errno
 import hashlib
+import importlib.util
 import os
 import sys
 import time
@@ -95,7 +96,8 @@ def run_sweep(
 
 
 def check_run_options(workers: Any, backend: str, address: str | None) -> None:
-    """Refuse a bad ``workers``, ``backend`` or ``address`` before anything runs."""
+    """Refuse a bad ``workers``, ``backend`` or ``address``, or Ray missing for ``backend="ray"``,
+    before anything runs."""
     if backend not in backends.BACKENDS:
         raise ValueError(
             f"backend must be one of {', '.join(map(repr, backends.BACKENDS))}, got {store._short(backend)}"
@@ -106,6 +108,9 @@ def check_run_options(workers: Any, backend: str, address: str | None) -> None:
         raise ValueError("--address is for --backend ray")
     if address is not None and not address.strip():
         raise ValueError("--address: empty; give HOST:PORT or auto")
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        # Here, before the sweep directory is made, not when the backend first imports it.
+        raise ValueError("--backend ray needs Ray: pip install 'asrn[ray]'")
 
 
 def _lock(out: Path, spec: SweepSpec) -> DirLock:
