@@ -87,3 +87,12 @@ def test_the_conventions_page_names_only_options_that_exist():
     named = set(re.findall(r"^\| `(--[a-z-]+)`", page, flags=re.M))
     existing = {opt for sub in COMMANDS.values() for opt in _options(sub)}
     assert named and named <= existing, f"named on the page but taken by no command: {sorted(named - existing)}"
+
+
+@pytest.mark.parametrize("name", ["reproduce", "study"])
+def test_the_smoke_run_of_a_compiled_command_says_the_first_run_compiles(name):
+    # seconds once numba's cache holds the simulator, a minute or two the first time after an install
+    shown = _options(COMMANDS[name])["--smoke"].help
+    assert "seconds once the simulator is compiled" in shown and "first run after an install compiles" in shown
+    smoke_examples = [line for line in COMMANDS[name].epilog.splitlines() if "--smoke" in line]
+    assert smoke_examples and all("seconds once compiled" in line for line in smoke_examples)

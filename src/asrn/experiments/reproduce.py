@@ -41,7 +41,7 @@ def register(subparsers) -> None:
             "  asrn reproduce all --out results             # what `make reproduce` runs (with --force)\n"
             "  asrn reproduce fig2 fig3 --agents 1000 --out results-x10\n"
             "  asrn reproduce fig5 --grid 10 --out /tmp/fig5-coarse\n"
-            "  asrn reproduce --smoke --out /tmp/smoke       # seconds; its numbers mean nothing"
+            "  asrn reproduce --smoke --out /tmp/smoke       # seconds once compiled; its numbers mean nothing"
         ),
     )
     p.add_argument(
@@ -74,7 +74,12 @@ def register(subparsers) -> None:
         help="a G x G fig-5 grid over the same ranges (default: the paper's 50 x 50)",
     )
     p.add_argument(
-        "--smoke", action="store_true", help="a seconds-long run of every figure: 4 agents, 200 pulls, a 3 x 3 grid"
+        "--smoke",
+        action="store_true",
+        help=(
+            "a short run of every figure (4 agents, 200 pulls, a 3 x 3 grid): seconds once the simulator is "
+            "compiled; the first run after an install compiles it first (a minute or two)"
+        ),
     )
     p.add_argument(
         "--published",

@@ -33,7 +33,7 @@ def register(subparsers) -> None:
             "  asrn study all                                # into results/studies\n"
             "  asrn study long-games --agents 200 --out /tmp/long-games\n"
             "  asrn study rebooted --pulls 100000 --out /tmp/rebooted\n"
-            "  asrn study all --smoke --out /tmp/studies-smoke   # seconds; its numbers mean nothing"
+            "  asrn study all --smoke --out /tmp/studies-smoke   # seconds once compiled; its numbers mean nothing"
         ),
     )
     p.add_argument("study", choices=[*ALL_STUDIES, "all"], help="which study, or all")
@@ -56,7 +56,10 @@ def register(subparsers) -> None:
     p.add_argument(
         "--smoke",
         action="store_true",
-        help="a seconds-long run of the same code (50 agents, a tenth of the pulls): its numbers mean nothing",
+        help=(
+            "a short run of the same code (50 agents, a tenth of the pulls): seconds once the simulator is "
+            "compiled, the first run after an install compiles it first (a minute or two); its numbers mean nothing"
+        ),
     )
     p.add_argument("--force", action="store_true", help="replace the files an earlier asrn run wrote in DIR")
     p.set_defaults(func=_main)
