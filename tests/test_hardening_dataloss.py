@@ -1,7 +1,7 @@
 """Data loss: asrn never overwrites or deletes a file it did not write, and a fault mid-write
 (a full disk) leaves every finished result in place and nothing half-written.
 
-The rules (SPEC section 8): a command writes only inside ``--out``; a file there that asrn did not
+The rules (the guide's guarantees page): a command writes only inside ``--out``; a file there that asrn did not
 write, or that changed since, is refused by name even with ``--force``; ``--force`` replaces what
 an earlier asrn run wrote; an empty ``--out`` is an error.
 """

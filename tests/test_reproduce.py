@@ -207,7 +207,7 @@ def test_read_heatmap_recovers_a_drawn_grid(tmp_path):
     assert np.abs(read - counts).max() <= 0.5
 
 
-# -- outputs (SPEC section 8) ----------------------------------------------------------------------
+# -- outputs (the command-line conventions) ---------------------------------------------------------
 
 
 def test_the_files_written_are_the_planned_ones_and_recorded(small_run):

@@ -1,4 +1,4 @@
-"""One convention for every command (SPEC 8, the guide's "Command-line conventions" page): each
+"""One convention for every command (the guide's "Command-line conventions" page): each
 has a description and an epilog of examples that parse, every option that takes a value states
 its default, and the same things have the same names."""
 

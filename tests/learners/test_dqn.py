@@ -96,7 +96,7 @@ def test_td_errors_and_calibration_by_hand():
     np.testing.assert_allclose(td.td_used, V_HAND, rtol=1e-6)
     assert model.logger.name_to_value["train/loss"] == pytest.approx(LOSS_HAND, rel=1e-6)
     scheme = model.asrn_scheme
-    # K = 4 rewards recorded; the fit happens at the next reward (SPEC 1), in the next step.
+    # K = 4 rewards recorded; the fit happens at the next reward, in the next step.
     assert scheme.seen == 4 and not scheme.calibrated
     model.train(gradient_steps=1, batch_size=4)
     assert scheme.calibrated and scheme.noised == 3

@@ -1,4 +1,4 @@
-"""Rebooted ASRN (SPEC section 9): the learner-side reboot actions, by hand and against each other.
+"""Rebooted ASRN (the follow-up paper's remedies): the learner-side reboot actions, by hand and against each other.
 
 - 12-pull traces of every condition at a tiny T, checked against schedules written out by hand: the
   reboot pull, epsilon (its decay, its floor, its reset), alpha (halved), the scheme's calibration
@@ -94,7 +94,7 @@ def test_a_12_pull_trace_of_each_condition_by_hand(name):
         fits.append(None if scheme is None or not agent.asrn.calibrated else agent.asrn.fitted)
         rec = agent.pull()
         records.append(rec)
-        # The update of the pulled arm from the reward learned, with this pull's alpha (SPEC 9).
+        # The update of the pulled arm from the reward learned, with this pull's alpha.
         a = rec["arm"]
         rec["v"] = abs(rec["alpha"] * (rec["reward"] + (0.9 * q_before[a] - q_before[a])))  # raw reward
         expected = q_before[a] + rec["alpha"] * (rec["learned"] + (0.9 * q_before[a] - q_before[a]))

@@ -1,4 +1,4 @@
-"""``asrn sweep SPEC.toml --out DIR``: run (or resume) a sweep."""
+"""``asrn sweep FILE.toml --out DIR``: run (or resume) a sweep."""
 
 from __future__ import annotations
 
@@ -26,8 +26,8 @@ def register(subparsers) -> None:
             "  asrn sweep fig5-small.toml --out runs/fig5-small\n"
             "  asrn sweep fig5-small.toml --out runs/fig5-small --resume   # after an interruption\n"
             "  asrn sweep examples/sweeps/fig5-small.toml --out runs/fig5-small   # in a source checkout\n"
-            "  asrn sweep SPEC.toml --out DIR --backend ray --address auto\n"
-            "  asrn sweep SPEC.toml --out DIR --dry-run"
+            "  asrn sweep FILE.toml --out DIR --backend ray --address auto\n"
+            "  asrn sweep FILE.toml --out DIR --dry-run"
         ),
     )
     p.add_argument("spec", nargs="?", help="the sweep spec (TOML)")
