@@ -1,0 +1,385 @@
+"""Speed of the suite's JAX programs (DQN and PPO at the task table's settings) against Stable-Baselines3's.
+
+Prints, on CartPole-v1 and Catch-bsuite, env-steps per second of SB3's DQN and PPO (one torch
+thread) and of the suite's JAX training programs for N = 1 and N = 64 seeds in one program, each
+JAX program's compile time apart (every rate is measured on the compiled program, after a first
+call), the ratios JAX / SB3 per seed (N = 1) and aggregate (N = 64, all seeds' steps), in CPU time
+of this process and in wall time, the suite's time so far (the sum of its chunk records'
+``meta["seconds"]``, per algorithm), and the load average at the start and at the end (other work
+on a shared machine slows every number).
+
+The settings are the suite's: the task's row of :data:`asrn.experiments.suite.tasks.TASKS` built as
+:class:`asrn.experiments.suite.engine.Program` builds it (its reward wrapper, ASRN's scheme in the
+program, the condition ``none`` as data: one program serves every condition), and for SB3
+:func:`asrn.experiments.suite.sb3_check.settings` / ``build_model``, the same settings mapped to
+SB3's arguments (on Catch, SB3 trains bsuite's own ``Catch`` through a Gymnasium adapter, its board
+flattened; gymnax's port is what the JAX engine steps). Training only: no evaluation on either side.
+``--steps`` shortens every budget alike (DQN's ``learning_starts`` keeps its share of the run), and
+each budget is rounded up to whole rollouts as the suite rounds it, the same steps for both
+engines. XLA runs one thread (the flags of ``bench_jax``, set before jax is imported) and torch one
+thread, so that both engines use one core. Its last line:
+
+    speedup: per-seed <x>x, aggregate <y>x
+
+per-seed = JAX N=1 / SB3, aggregate = JAX N=64 (all seeds' steps) / SB3, each the smallest over
+the environments and both algorithms, in env-steps per second of this process's CPU time (the
+lines above it give each algorithm's, the smaller of its environments', and every ratio in wall
+time too).
+
+    python benchmarks/bench_suite.py                           # the table's budgets (50000 to 100000 steps)
+    python benchmarks/bench_suite.py --steps 20000             # shorter (the same steps for every engine)
+    python benchmarks/bench_suite.py --steps 2000 --seeds 4    # a quick look (its numbers mean little)
+    python benchmarks/bench_suite.py --results DIR             # the suite's time so far from another folder
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+if _HERE not in sys.path:
+    sys.path.insert(0, _HERE)
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import glob  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from typing import Any  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bench_jax import Rate, load  # noqa: E402  # sets XLA_FLAGS (one XLA thread); nothing above imports jax
+
+ENVS = ("CartPole-v1", "Catch-bsuite")
+ALGOS = ("dqn", "ppo")
+
+
+# --------------------------------------------------------------------------------------------
+# Settings
+# --------------------------------------------------------------------------------------------
+
+
+def task_at(task_id: str, algo: str, steps: int | None = None) -> Any:
+    """The task's row, with ``steps`` as ``algo``'s budget when given (DQN's ``learning_starts``
+    scaled with it, so that the run learns over the same share of its steps)."""
+    from asrn.experiments.suite import sb3_check
+    from asrn.experiments.suite.tasks import TASKS
+
+    task = TASKS[task_id]
+    if steps is None:
+        return task
+    hyper = dict(task.hyper[algo])
+    if algo == "dqn":
+        starts = int(hyper.get("learning_starts", sb3_check.JAX_DEFAULTS["dqn"]["learning_starts"]))
+        hyper["learning_starts"] = round(starts * steps / int(task.budget[algo]))
+    return dataclasses.replace(task, budget={**task.budget, algo: steps}, hyper={**task.hyper, algo: hyper})
+
+
+def sb3_settings(task: Any, algo: str, cfg: Any) -> dict[str, Any]:
+    """SB3's settings of the JAX config ``cfg``: :func:`sb3_check.settings` of the task (on a task
+    it refuses, Catch, its JAX defaults overlaid with the row, as it builds them), at ``cfg``'s
+    budget; refused unless every setting is the JAX config's."""
+    from asrn.experiments.suite import sb3_check
+
+    if task.group == "classic":
+        s = sb3_check.settings(task.id, algo)
+    else:
+        s = {**sb3_check.JAX_DEFAULTS[algo], **task.hyper[algo]}
+        for name in sb3_check.JAX_ONLY[algo]:
+            s.pop(name, None)
+    s["steps"] = int(cfg.steps)
+    if algo == "dqn":
+        s["learning_starts"] = int(cfg.learning_starts)
+    for name, value in s.items():
+        theirs = getattr(cfg, name, value)
+        if (tuple(value) if isinstance(value, list) else value) != theirs:
+            raise RuntimeError(f"{task.id} ({algo}): SB3's {name}={value!r}, the JAX config's {theirs!r}")
+    return s
+
+
+# --------------------------------------------------------------------------------------------
+# Stable-Baselines3
+# --------------------------------------------------------------------------------------------
+
+
+class CatchEnv(gym.Env):
+    """bsuite's Catch (``bsuite.environments.catch.Catch``, a dm_env environment) as a Gymnasium
+    environment: the board flattened to float32, the ball's arrival at the bottom a termination."""
+
+    def __init__(self, rows: int = 10, columns: int = 5):
+        from bsuite.environments.catch import Catch
+
+        self._catch, self._shape = Catch, (rows, columns)
+        self._env = Catch(rows, columns)
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (rows * columns,), np.float32)
+        self.action_space = gym.spaces.Discrete(3)
+
+    @staticmethod
+    def _obs(timestep: Any) -> np.ndarray:
+        return np.asarray(timestep.observation, dtype=np.float32).reshape(-1)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._env = self._catch(*self._shape, seed=seed)
+        return self._obs(self._env.reset()), {}
+
+    def step(self, action: Any):
+        timestep = self._env.step(int(action))
+        return self._obs(timestep), float(timestep.reward), bool(timestep.last()), False, {}
+
+
+def bsuite_missing() -> str | None:
+    """Why bsuite's Catch cannot be built here, or ``None`` when it can."""
+    try:
+        from bsuite.environments import catch  # noqa: F401
+    except ImportError as err:
+        return f"bsuite's Catch cannot be imported ({err}); pip install bsuite"
+    return None
+
+
+def sb3_model(task: Any, algo: str, s: dict[str, Any]) -> Any:
+    """SB3's untrained model of the settings ``s``, seed 0."""
+    from asrn.experiments.suite import sb3_check
+
+    if task.group == "classic":
+        model, _ = sb3_check.build_model(task.id, algo, 0)
+        if algo == "dqn":
+            model.learning_starts = int(s["learning_starts"])  # read at every step: a shortened budget's
+        return model
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    n_envs = int(s["n_envs"]) if algo == "ppo" else 1
+    venv: Any = DummyVecEnv([lambda: Monitor(CatchEnv()) for _ in range(n_envs)])
+    if algo == "ppo" and s["normalize"]:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=float(s["gamma"]))
+    cls = DQN if algo == "dqn" else PPO
+    return cls("MlpPolicy", venv, seed=0, device="cpu", verbose=0, **sb3_check.sb3_kwargs(algo, s))
+
+
+def sb3_rate(task: Any, algo: str, s: dict[str, Any]) -> Rate:
+    """Env-steps/s of SB3's ``algo`` learning ``s["steps"]`` steps, one torch thread."""
+    import torch
+
+    torch.set_num_threads(1)
+    model = sb3_model(task, algo, s)
+    cpu, wall = time.process_time(), time.perf_counter()
+    model.learn(total_timesteps=int(s["steps"]))
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    steps = int(model.num_timesteps)
+    model.get_env().close()
+    return Rate(steps / cpu, steps / wall)
+
+
+# --------------------------------------------------------------------------------------------
+# The JAX engine
+# --------------------------------------------------------------------------------------------
+
+
+def jax_config(task: Any, algo: str) -> Any:
+    from asrn.experiments.suite import engine
+
+    return engine.agent_config(task, algo)
+
+
+def jax_program(task: Any, algo: str, n: int) -> tuple[Any, tuple[Any, Any], Rate]:
+    """``(compiled training program, its arguments, compile seconds as Rate(cpu, wall))`` of the
+    suite's ``algo`` on ``task`` for ``n`` seeds, condition ``none``, called once."""
+    import jax
+
+    from asrn.experiments.suite import engine
+    from asrn.jax import scheme, seeding
+
+    cfg = jax_config(task, algo)
+    env, env_params = engine.build_env(task, wrapped=True)
+    sch = scheme.SchemeParams(n_bins=engine.N_BINS, calibration=engine.calibration(cfg))
+    train = engine.agent_module(algo).make_train(cfg, env, env_params, sch)
+    keys = seeding.seed_keys(np.arange(n))
+    noise = scheme.stack_noise_params([scheme.noise_params("none")] * n)
+    cpu, wall = time.process_time(), time.perf_counter()
+    compiled = train.jitted.lower(keys, noise).compile()
+    seconds = Rate(time.process_time() - cpu, time.perf_counter() - wall)
+    jax.block_until_ready(compiled(keys, noise))  # a first call: buffers allocated, caches warm
+    return compiled, (keys, noise), seconds
+
+
+def jax_rate(task: Any, algo: str, n: int, repeats: int) -> tuple[Rate, Rate]:
+    """``(aggregate env-steps/s, compile seconds)``: the best of ``repeats`` timed calls."""
+    import jax
+
+    steps = int(jax_config(task, algo).steps)
+    compiled, args, compile_s = jax_program(task, algo, n)
+    cpu_best = wall_best = np.inf
+    for _ in range(repeats):
+        cpu, wall = time.process_time(), time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        cpu_best = min(cpu_best, time.process_time() - cpu)
+        wall_best = min(wall_best, time.perf_counter() - wall)
+    return Rate(n * steps / cpu_best, n * steps / wall_best), compile_s
+
+
+# --------------------------------------------------------------------------------------------
+# The suite's time so far
+# --------------------------------------------------------------------------------------------
+
+
+def suite_time(results: str) -> dict[str, dict[str, float]]:
+    """Per algorithm, from the chunk records ``results/runs/<task>/<algo>/chunks/*.json``: the
+    chunks, the runs (their seeds, every condition's), the tasks, the sum of the chunks'
+    ``meta["seconds"]``, and the records that could not be read (``"unreadable"``)."""
+    out: dict[str, dict[str, Any]] = {}
+    for path in sorted(glob.glob(os.path.join(results, "runs", "*", "*", "chunks", "*.json"))):
+        chunks_dir = os.path.dirname(path)
+        algo_dir = os.path.dirname(chunks_dir)
+        algo, task = os.path.basename(algo_dir), os.path.basename(os.path.dirname(algo_dir))
+        entry = out.setdefault(algo, {"chunks": 0, "runs": 0, "seconds": 0.0, "unreadable": 0, "tasks": set()})
+        try:
+            with open(path, encoding="utf-8") as fh:
+                meta = json.load(fh)["meta"]
+            seconds, runs = float(meta["seconds"]), len(meta["seeds"])
+        except (OSError, ValueError, KeyError, TypeError):
+            entry["unreadable"] += 1
+            continue
+        entry["chunks"] += 1
+        entry["runs"] += runs
+        entry["seconds"] += seconds
+        entry["tasks"].add(task)
+    return {a: {**e, "tasks": len(e["tasks"])} for a, e in sorted(out.items())}
+
+
+def suite_time_lines(results: str) -> list[str]:
+    totals = suite_time(results)
+    if not totals:
+        return [f"the suite so far: no chunk records under {os.path.join(results, 'runs')}"]
+    lines = [f"the suite so far ({results}), the sum of its chunk records' seconds:"]
+    for algo, e in {**totals, "all": _sum(totals.values())}.items():
+        bad = f", {e['unreadable']} unreadable records left out" if e["unreadable"] else ""
+        where = f" on {e['tasks']} task{'s' * (e['tasks'] != 1)}" if algo != "all" else ""
+        lines.append(
+            f"  {algo}: {e['chunks']} chunks, {e['runs']} runs{where}: {e['seconds']:.0f} s "
+            f"({e['seconds'] / 3600:.2f} h){bad}"
+        )
+    return lines
+
+
+def _sum(entries: Any) -> dict[str, float]:
+    entries = list(entries)
+    return {k: sum(e[k] for e in entries) for k in ("chunks", "runs", "seconds", "unreadable")}
+
+
+# --------------------------------------------------------------------------------------------
+# The run
+# --------------------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> None:
+    from asrn.experiments.suite.tasks import TASKS
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, help="env steps of every run, shorter than the table's budgets")
+    parser.add_argument("--seeds", type=int, default=64, help="seeds of the many-seed program (default: 64)")
+    parser.add_argument("--repeats", type=int, default=1, help="timed calls per JAX program, the best kept")
+    parser.add_argument("--algo", nargs="+", choices=ALGOS, default=list(ALGOS), help="algorithms (default: both)")
+    parser.add_argument("--env", nargs="+", choices=ENVS, default=list(ENVS), help="environments (default: both)")
+    parser.add_argument("--results", default="docs/results/suite", help="the suite's results folder")
+    parser.add_argument("--json", help="also write the figures to this JSON file")
+    args = parser.parse_args(argv)
+    envs, algos = list(dict.fromkeys(args.env)), list(dict.fromkeys(args.algo))
+    shortest = min(int(TASKS[e].budget[a]) for e in envs for a in algos)
+    if args.steps is not None and not 1 <= args.steps <= shortest:
+        parser.error(f"--steps shortens the budgets: from 1 to {shortest}, got {args.steps}")
+    if args.seeds < 2 or args.repeats < 1:
+        parser.error("--seeds must be at least 2 and --repeats at least 1")
+
+    import jax
+
+    print(f"bench_suite: {'the table budgets' if args.steps is None else args.steps} env steps per run, {load()}")
+    print(f"jax {jax.__version__} on {jax.devices()[0].platform}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}")
+    no_bsuite = bsuite_missing()
+    n = args.seeds
+    results: dict[str, dict[str, dict[str, float]]] = {}
+    for env_name in envs:
+        for algo in algos:
+            task = task_at(env_name, algo, args.steps)
+            cfg = jax_config(task, algo)
+            s = sb3_settings(task, algo, cfg)
+            name = algo.upper()
+            print(
+                f"{env_name} {name} ({cfg.steps} env steps per run), env-steps/s of CPU time (of wall time), "
+                "ratio to SB3 in CPU time (in wall time):"
+            )
+            sb3 = None
+            if env_name == "Catch-bsuite" and no_bsuite:
+                print(f"  SB3 {name}: skipped, {no_bsuite}")
+            else:
+                sb3 = sb3_rate(task, algo, s)
+                print(f"  SB3 {name}, 1 torch thread: {sb3.cpu:9.0f} ({sb3.wall:7.0f})")
+            one, compile_one = jax_rate(task, algo, 1, args.repeats)
+            many, compile_many = jax_rate(task, algo, n, args.repeats)
+            for label, rate, comp, extra in (
+                ("N=1", one, compile_one, ""),
+                (f"N={n}", many, compile_many, f"  ({many.cpu / n:.0f} per seed)"),
+            ):
+                ratio = f"{rate.cpu / sb3.cpu:6.1f}x ({rate.wall / sb3.wall:5.1f}x)" if sb3 else " " * 15
+                print(
+                    f"  JAX {name}, {label + ':':<16s}{rate.cpu:9.0f} ({rate.wall:7.0f})  {ratio}  "
+                    f"compile {comp.cpu:5.1f} s CPU ({comp.wall:5.1f} s wall){extra}"
+                )
+            row = {
+                "steps": int(cfg.steps),
+                **{f"jax_1_{k}": v for k, v in one._asdict().items()},
+                **{f"jax_n_{k}": v for k, v in many._asdict().items()},
+                **{f"compile_1_{k}_s": v for k, v in compile_one._asdict().items()},
+                **{f"compile_n_{k}_s": v for k, v in compile_many._asdict().items()},
+            }
+            if sb3 is not None:
+                row.update({f"sb3_{k}": v for k, v in sb3._asdict().items()})
+            results.setdefault(env_name, {})[algo] = row
+            print(f"  {load()}")
+    for line in suite_time_lines(args.results):
+        print(line)
+    print(f"end: {load()}")
+    speedups: dict[str, dict[str, float]] = {}
+    for algo in algos:
+        rows = {e: results[e][algo] for e in envs if "sb3_cpu" in results[e][algo]}
+        if not rows:
+            continue
+        x = {
+            f"{what}_{clock}": min(r[f"jax_{k}_{clock}"] / r[f"sb3_{clock}"] for r in rows.values())
+            for what, k in (("per_seed", "1"), ("aggregate", "n"))
+            for clock in ("cpu", "wall")
+        }
+        speedups[algo] = x
+        print(
+            f"speedup {algo}: per-seed {x['per_seed_cpu']:.1f}x, aggregate {x['aggregate_cpu']:.1f}x in CPU time "
+            f"(wall time: {x['per_seed_wall']:.1f}x, {x['aggregate_wall']:.1f}x), the smaller of {', '.join(rows)}"
+        )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(
+                {
+                    "steps": args.steps,
+                    "seeds": n,
+                    "results": results,
+                    "speedups": speedups,
+                    "suite": suite_time(args.results),
+                    "load_end": os.getloadavg(),
+                },
+                fh,
+                indent=2,
+            )
+    if speedups:
+        per_seed = min(x["per_seed_cpu"] for x in speedups.values())
+        aggregate = min(x["aggregate_cpu"] for x in speedups.values())
+        print(f"speedup: per-seed {per_seed:.1f}x, aggregate {aggregate:.1f}x")
+    else:
+        print("speedup: none measured (no SB3 run)")
+
+
+if __name__ == "__main__":
+    main()
