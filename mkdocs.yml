@@ -98,3 +98,4 @@ plugins:
             show_signature_annotations: true
             extensions:
               - docs/rst_roles.py
+              - docs/_hooks/literal_defaults.py

@@ -278,28 +278,6 @@ class ASRNCore:
             self._asrn_state = None
 
 
-OFF_POLICY_DOC = """Stable-Baselines3 {parent} whose rewards are noised by Adaptive Symmetric Reward Noising.
-
-    Takes every argument of :class:`stable_baselines3.{parent}`, plus:
-
-    Args:
-        asrn: the scheme's settings (:class:`asrn.scheme.ASRNConfig`; ``calibration`` counts learned
-            transitions: ``batch_size`` per gradient step with the default timing); ``None``: off.
-        noise_timing: ``"replay"`` (default: fresh noise at every replay) or ``"store"`` (once per
-            transition, when stored).
-        record_td: keep the last gradient step's batch for :attr:`last_td` (for experiments that plot
-            the TD losses of boring and interesting transitions).
-
-    Attributes:
-        asrn_scheme: the :class:`asrn.scheme.ASRN` instance (``None`` when off).
-        last_td: with ``record_td=True``, a :class:`~asrn.learners._sb3.TDBatch` of the last gradient
-            step, one row per replayed sample: the action, ``v = |y - Q_1(s,a)|`` with the raw
-            reward, ``|y' - Q_1(s,a)|`` with the reward learned from, both rewards (for DQN ``Q_1``
-            is the Q-network and ``y`` its target).
-    """
-"""The docstring of the off-policy classes (DQN, SAC, TD3)."""
-
-
 class OffPolicyASRN(ASRNCore):
     """Mixin before an SB3 off-policy class (DQN, SAC, TD3): noise added to the TD target.
 
@@ -308,10 +286,17 @@ class OffPolicyASRN(ASRNCore):
     step between the target and the loss.
     """
 
-    def __init__(self, *args: Any, noise_timing: str = "replay", **kwargs: Any):
+    def __init__(
+        self,
+        *args: Any,
+        asrn: ASRNConfig | None = None,
+        noise_timing: str = "replay",
+        record_td: bool = False,
+        **kwargs: Any,
+    ):
         self.noise_timing = check_choice("noise_timing", noise_timing, NOISE_TIMINGS)
         self._last_td_tensors: tuple | None = None
-        super().__init__(*args, **kwargs)
+        super().__init__(*args, asrn=asrn, record_td=record_td, **kwargs)
         if self.asrn_config is not None and self.noise_timing == "replay":
             # stacklevel 3: the warning points at the line that built the model.
             warn_if_early_fit(self.asrn_config, self.batch_size, type(self).__name__, stacklevel=3)  # type: ignore[attr-defined]

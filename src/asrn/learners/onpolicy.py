@@ -109,7 +109,7 @@ class _RawRewardRecorder(BaseCallback):
 class OnPolicyASRN(ASRNCore):
     """Mixin before SB3's PPO or A2C: ASRN between the complete rollout and its returns/advantages."""
 
-    def __init__(self, *args: Any, **kwargs: Any):
+    def __init__(self, *args: Any, asrn: ASRNConfig | None = None, record_td: bool = False, **kwargs: Any):
         if "noise_timing" in kwargs:
             raise ValueError(
                 f"{type(self).__name__} takes no noise_timing: an on-policy learner noises each rollout transition "
@@ -117,7 +117,7 @@ class OnPolicyASRN(ASRNCore):
                 "ASRNQRDQN, ASRNSAC, ASRNTD3)"
             )
         self._last_td: TDBatch | None = None
-        super().__init__(*args, **kwargs)
+        super().__init__(*args, asrn=asrn, record_td=record_td, **kwargs)
 
     def _setup_model(self) -> None:
         self.rollout_buffer_class = _asrn_buffer_class(self.rollout_buffer_class, self.observation_space)  # type: ignore[has-type]
@@ -177,9 +177,10 @@ class OnPolicyASRN(ASRNCore):
         return self._last_td
 
 
-_DOC = """Stable-Baselines3 {parent} whose rewards are noised by Adaptive Symmetric Reward Noising.
+class ASRNPPO(OnPolicyASRN, PPO):
+    """Stable-Baselines3 PPO whose rewards are noised by Adaptive Symmetric Reward Noising.
 
-    Takes every argument of :class:`stable_baselines3.{parent}`, plus:
+    Takes every argument of :class:`stable_baselines3.PPO`, plus:
 
     Args:
         asrn: the scheme's settings (:class:`asrn.scheme.ASRNConfig`; ``calibration`` counts rollout
@@ -193,15 +194,37 @@ _DOC = """Stable-Baselines3 {parent} whose rewards are noised by Adaptive Symmet
         last_td: with ``record_td=True``, a :class:`~asrn.learners._sb3.TDBatch` of the last complete
             rollout, one row per transition (time-major): the action, ``v = |delta_t|`` with the raw
             reward, ``|delta_t|`` with the reward learned from, both rewards.
+
+    ``noise_timing`` is refused by name: a rollout transition is noised once, when its rollout is
+    complete.
+
+    >>> model = ASRNPPO("MlpPolicy", "CartPole-v1", asrn=ASRNConfig(calibration=4096), seed=0)  # doctest: +SKIP
     """
 
 
-class ASRNPPO(OnPolicyASRN, PPO):
-    __doc__ = _DOC.format(parent="PPO")
-
-
 class ASRNA2C(OnPolicyASRN, A2C):
-    __doc__ = _DOC.format(parent="A2C")
+    """Stable-Baselines3 A2C whose rewards are noised by Adaptive Symmetric Reward Noising.
+
+    Takes every argument of :class:`stable_baselines3.A2C`, plus:
+
+    Args:
+        asrn: the scheme's settings (:class:`asrn.scheme.ASRNConfig`; ``calibration`` counts rollout
+            transitions from the second rollout on, see :mod:`asrn.learners.onpolicy`); ``None``
+            turns ASRN off.
+        record_td: keep the last rollout's TD errors in :attr:`last_td` (for experiments that plot
+            the TD losses of boring and interesting transitions).
+
+    Attributes:
+        asrn_scheme: the :class:`asrn.scheme.ASRN` instance (``None`` when off).
+        last_td: with ``record_td=True``, a :class:`~asrn.learners._sb3.TDBatch` of the last complete
+            rollout, one row per transition (time-major): the action, ``v = |delta_t|`` with the raw
+            reward, ``|delta_t|`` with the reward learned from, both rewards.
+
+    ``noise_timing`` is refused by name: a rollout transition is noised once, when its rollout is
+    complete.
+
+    >>> model = ASRNA2C("MlpPolicy", "CartPole-v1", asrn=ASRNConfig(calibration=500), seed=0)  # doctest: +SKIP
+    """
 
 
 def _extra(*, asrn: ASRNConfig | None = None, record_td: bool = False) -> None:

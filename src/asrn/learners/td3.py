@@ -21,13 +21,32 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from asrn.learners._sb3 import OFF_POLICY_DOC, OffPolicyASRN, with_asrn_signature
+from asrn.learners._sb3 import OffPolicyASRN, with_asrn_signature
 from asrn.learners.sac import _cuda_devices
 from asrn.scheme import ASRNConfig
 
 
 class ASRNTD3(OffPolicyASRN, TD3):
-    __doc__ = OFF_POLICY_DOC.format(parent="TD3")
+    """Stable-Baselines3 TD3 whose rewards are noised by Adaptive Symmetric Reward Noising.
+
+    Takes every argument of :class:`stable_baselines3.TD3`, plus:
+
+    Args:
+        asrn: the scheme's settings (:class:`asrn.scheme.ASRNConfig`; ``calibration`` counts learned
+            transitions: ``batch_size`` per gradient step with the default timing); ``None``: off.
+        noise_timing: ``"replay"`` (default: fresh noise at every replay) or ``"store"`` (once per
+            transition, when stored).
+        record_td: keep the last gradient step's batch for :attr:`last_td` (for experiments that plot
+            the TD losses of boring and interesting transitions).
+
+    Attributes:
+        asrn_scheme: the :class:`asrn.scheme.ASRN` instance (``None`` when off).
+        last_td: with ``record_td=True``, a :class:`~asrn.learners._sb3.TDBatch` of the last gradient
+            step, one row per replayed sample: the action, ``v = |y - Q_1(s,a)|`` with the raw
+            reward, ``|y' - Q_1(s,a)|`` with the reward learned from, both rewards.
+
+    >>> model = ASRNTD3("MlpPolicy", "Pendulum-v1", asrn=ASRNConfig(calibration=5000), seed=0)  # doctest: +SKIP
+    """
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """SB3's TD3 update, with the critics' target built from the ASRN reward when noising at replay."""
