@@ -51,7 +51,7 @@ test: lint $(VENV)/.docs
 	$(MAKE) install-test
 
 # The user guide and the references (the CLI's generated from its parsers), warnings as errors;
-# the site goes to site/ (open site/index.html).
+# the site goes to site/ (open site/index.html; for its search, serve it: python -m http.server -d site).
 docs: $(VENV)/.docs
 	$(BIN)/mkdocs build --strict
 

@@ -183,3 +183,9 @@ def test_the_sb3_adapters_signatures_show_the_asrn_arguments_with_their_defaults
     assert {p.name: str(p.default) for p in pkg["learners._sb3.OffPolicyASRN"]["__init__"].parameters}[
         "noise_timing"
     ] == "'replay'"
+
+
+def test_the_guide_says_how_to_get_the_sites_search():
+    # Material's search index cannot be read by a page opened from file://: the guide says to serve it
+    install = " ".join((ROOT / "docs" / "guide" / "install.md").read_text(encoding="utf-8").split())
+    assert "`python -m http.server -d site 8000`" in install and "file://" in install
