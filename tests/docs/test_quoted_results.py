@@ -4,7 +4,8 @@ Each expected text is formatted here from the ``summary.json`` of a committed re
 ``docs/results/`` (the studies, rebooted ASRN at T = 10^6 and 10^5, the consultant per learner and
 its DQN controls, the ten-seed drive) and looked for in the page that quotes it, whitespace
 normalised (a quoted number may wrap across lines). A rerun that changes a result, or an edit that
-changes a quoted number, fails here until the two agree again.
+changes a quoted number, fails here until the two agree again. The numbers the reproduce page
+quotes for `make reproduce`'s own sample sizes are not committed: the last test reruns them.
 """
 
 from __future__ import annotations
@@ -185,3 +186,21 @@ def test_every_quoted_folder_is_committed():
     folders |= {f"studies/{s}" for s in ("many-boring", "long-games", "changing", "rebooted")}
     assert all((RESULTS / f / "summary.json").is_file() for f in folders)
     assert not any(summary(f).get("smoke") for f in folders)  # quoted numbers come from full runs
+
+
+# -- the paper's own sample sizes (not committed: rerun here, a few seconds) ----------------------
+
+
+@pytest.mark.slow
+def test_the_reproduce_page_quotes_make_reproduce_at_the_papers_sizes(tmp_path, capsys):
+    from asrn.cli import main
+
+    assert main(["reproduce", "fig1", "fig2", "--out", str(tmp_path), "--no-progress"]) == 0
+    capsys.readouterr()
+    fig1 = json.loads((tmp_path / "fig1" / "summary.json").read_text())["fraction_at_zero_reward_end"]
+    fig2 = json.loads((tmp_path / "fig2" / "summary.json").read_text())["final_fraction_right_ci"]
+    text = page("reproduce")
+    without = fig1["without_asrn"]
+    assert f"fig 1 {est(without)} agents at reward 0 without ASRN ({without['successes']} of {without['n']})" in text
+    assert f"and {est(fig1['with_asrn'])} with it" in text
+    assert f"of {est(fig2['without_asrn'])} without ASRN and {est(fig2['with_asrn'])} with it" in text
