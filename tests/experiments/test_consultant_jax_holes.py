@@ -209,6 +209,28 @@ def test_a_batch_larger_than_memory_is_refused_with_the_largest_chunk_that_fits(
     assert engine.programs == 0 and not out.exists()
 
 
+def test_a_long_run_is_refused_counting_the_schemes_calibration_buffer(tmp_path, monkeypatch):
+    """--steps 10**9: ASRN's K is a tenth of 8e9 learned transitions, a calibration buffer of about 13 GB
+    a run, which XLA once failed to allocate (78 GB for 6 runs) after the compile; refused before it."""
+    pytest.importorskip("asrn.jax.dqn")
+    from asrn.experiments.consultant_jax.chunks import batch_bytes
+    from asrn.jax import runner
+
+    monkeypatch.setattr(runner, "available_memory", lambda: 64 * 2**30)
+    monkeypatch.setattr(engine_module.JaxEngine, "program", lambda *a: pytest.fail("compiled"))
+    out = tmp_path / "out"
+    long = JaxConsultantConfig(smoke=True, steps=10**9)
+    with pytest.raises(UsageError, match=r"a batch of 8 runs needs about .* the largest that fits is --chunk 2$"):
+        run_consultant_jax(out, long, ["none", "asrn"], seeds=4, progress=False)
+    assert not out.exists()
+    engine = engine_module.JaxEngine()
+    calibration = engine.calibration(long, engine.agent_config(long))
+    assert batch_bytes(engine, long)(6) >= 6 * 16 * calibration  # K float32 updates and rewards, sorted
+    ppo = JaxConsultantConfig(algo="ppo", smoke=True, steps=10**9)  # one run per call: one buffer at a time
+    ppo_k = engine.calibration(ppo, engine.agent_config(ppo))
+    assert batch_bytes(engine, ppo)(50) == batch_bytes(engine, ppo)(1) >= 16 * ppo_k
+
+
 # --------------------------------------------------------------------------------------------
 # Silent or late
 # --------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -248,13 +248,13 @@ class PhasedStudy:
         """Refuse a batch larger than memory holds, naming the largest ``--chunk`` that fits."""
         from asrn.jax.runner import check_batch
 
-        estimate = getattr(self.engine, "estimate_bytes", None)
+        estimate = batch_bytes(self.engine, self.config)
         if estimate is None:
             return
         for phase, chunks in zip(self.phases, self.chunks, strict=True):
             batch = len(phase) * len(chunks[0].seeds)
             what = f"--chunk {len(chunks[0].seeds)} x {len(phase)} condition(s) of the JAX {self.config.algo.upper()}"
-            check_batch(lambda n: estimate(self.config, n), batch, what, per=len(phase))
+            check_batch(estimate, batch, what, per=len(phase))
 
     def check(self, force: bool) -> str:
         """What preparing will do (``new``, ``resume``, ``restart``), refusing what it must; reads only."""
@@ -374,6 +374,31 @@ class PhasedStudy:
         return study, study._study(rows, done, matched)
 
 
+def batch_bytes(engine: Any, config: JaxConsultantConfig) -> Callable[[int], float] | None:
+    """The memory (bytes) a program of ``n`` runs of ``engine`` needs, as a function of ``n``: the
+    engine's ``estimate_bytes``; for :class:`~.engine.JaxEngine` at least the agent's own estimate
+    with the scheme's calibration buffer counted (``K`` updates and rewards per run and their sort,
+    ``K`` being a tenth of a run's learned transitions: at a long ``--steps`` the largest array of
+    all). ``None`` for an engine that gives no estimate."""
+    from asrn.experiments.consultant_jax.engine import FIXED_BYTES, PPO_SLICE, JaxEngine
+
+    estimate = getattr(engine, "estimate_bytes", None)
+    if estimate is None:
+        return None
+    if not isinstance(engine, JaxEngine):
+        return lambda n: float(estimate(config, n))
+    module = engine._agent_module(config.algo)
+    agent = engine.agent_config(config)
+    calibration = engine.calibration(config, agent)
+
+    def needed(n: int) -> float:
+        per_call = min(n, PPO_SLICE) if config.algo == "ppo" else n  # PPO trains its runs one call at a time
+        own = module.estimate_bytes(agent, (config.n_features,), 2, per_call, calibration=calibration)
+        return float(max(estimate(config, n), FIXED_BYTES + own))
+
+    return needed
+
+
 def engine_code(engine: Any, config: JaxConsultantConfig) -> dict[str, str]:
     """The code digests of an engine's chunks: its ``code_files(config)``, or for an engine that has
     none, the source of the module that defines it."""
@@ -434,6 +459,7 @@ __all__ = [
     "LEGACY_FIELDS",
     "PhasedStudy",
     "Study",
+    "batch_bytes",
     "engine_code",
     "matched_record",
     "normalise_row",
