@@ -428,3 +428,18 @@ def test_the_engines_choices_are_the_environments_actions():
     from asrn.jax import envs
 
     assert (engine_module.BORING, engine_module.INTERESTING) == (envs.BORING, envs.INTERESTING)
+
+
+def test_report_only_without_algorithms_reports_those_the_folder_holds(tmp_path, capsys):
+    from asrn.cli import main
+
+    out = tmp_path / "dqn-only"
+    run_dose_response(out, ["dqn"], seeds=2, chunk=2, smoke=True, engine=FakeEngine(), progress=False,
+                      amounts=(0.0, 1.0))  # fmt: skip
+    before = json.loads((out / "summary.json").read_text())
+    assert main(["consultant", "--engine", "jax", "--dose-response", "--report-only", "--out", str(out)]) == 0
+    after = json.loads((out / "summary.json").read_text())
+    assert (
+        list(after["algos"]) == ["dqn"]
+        and after["algos"]["dqn"]["comparisons"] == before["algos"]["dqn"]["comparisons"]
+    )

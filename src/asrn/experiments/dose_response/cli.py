@@ -37,8 +37,8 @@ def main(args: Any) -> int:
         "conditions at the consultant's settings"
     )  # fmt: skip
     out = check_out(args.out)
-    algos = check_algos(args.dose_response or ALGOS)
     report_only = bool(getattr(args, "report_only", False))
+    algos = check_algos(args.dose_response or (_algos_on_disk(out) if report_only else ALGOS))
     if report_only:
         refuse_options(args, RUN_OPTIONS, "--report-only reports the chunks in --out as their manifests record them")
         seeds, start, chunk = 1, 0, 1
@@ -72,6 +72,12 @@ def main(args: Any) -> int:
         print(cross_markdown(summary["cross_check"]))
     print(f"wrote {os.fspath(Path(out) / 'summary.json')}, seeds.csv, summary.md and dose-response.png")
     return 0
+
+
+def _algos_on_disk(out: str) -> tuple[str, ...]:
+    """``--report-only`` without algorithms: those whose studies the folder holds (all, if none)."""
+    found = tuple(a for a in ALGOS if (Path(out) / a / "manifest.json").is_file())
+    return found or ALGOS
 
 
 __all__ = ["main"]

@@ -1,5 +1,6 @@
-"""The dose-response figure: success and score IQM against the amount of noise, one column per
-algorithm, drawn from ``summary.json`` alone."""
+"""The dose-response figure: success, the share of seeds scoring >= 0.99 (where the IQM saturates)
+and the score IQM against the amount of noise, one column per algorithm, drawn from
+``summary.json`` alone."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from asrn.experiments.dose_response.config import DEFAULT_CONDITIONS
+from asrn.experiments.dose_response.config import DEFAULT_CONDITIONS, SHARE_THRESHOLD
 
 COLOURS = {"asrn": "tab:red", "uniform": "tab:blue", "inverted": "tab:green", "oracle-boring": "tab:purple"}
 NAMES = {
@@ -23,18 +24,24 @@ def plot_dose(summary: dict[str, Any]) -> Any:
 
     plt = _pyplot()
     algos = list(summary["algos"])
-    fig, axes = plt.subplots(2, len(algos), figsize=(5.2 * len(algos), 6.4), squeeze=False, sharex=True)
+    metrics = (
+        ("success_fraction", "success fraction [95% Wilson]"),
+        ("share", f"share of seeds scoring >= {SHARE_THRESHOLD:g} [95% Wilson]"),
+        ("score_iqm", "score IQM [95% bootstrap]"),
+    )
+    fig, axes = plt.subplots(len(metrics), len(algos), figsize=(5.2 * len(algos), 9.0), squeeze=False, sharex=True)
     conditions = list(summary.get("conditions") or DEFAULT_CONDITIONS)
     offsets = {c: 0.12 * (i - (len(conditions) - 1) / 2) for i, c in enumerate(conditions)}
     for j, algo in enumerate(algos):
         s = summary["algos"][algo]
-        for i, (metric, label) in enumerate((("success_fraction", "success fraction [95% Wilson]"),
-                                             ("score_iqm", "score IQM [95% bootstrap]"))):  # fmt: skip
+        for i, (metric, label) in enumerate(metrics):
             ax = axes[i][j]
             for cond in conditions:
                 cells = s["conditions"][cond]
                 keys = list(cells)
                 x = np.arange(len(keys)) + offsets[cond]
+                if any(metric not in cells[k] for k in keys):  # a summary written before the metric
+                    continue
                 v = np.array([cells[k][metric]["value"] for k in keys])
                 lo = v - np.array([cells[k][metric]["low"] for k in keys])
                 hi = np.array([cells[k][metric]["high"] for k in keys]) - v
@@ -48,13 +55,12 @@ def plot_dose(summary: dict[str, Any]) -> Any:
             if i == 0:
                 n = next(iter(s["conditions"]["asrn"].values()))["n_seeds"]
                 ax.set_title(
-                    f"{algo.upper()} (boring {s.get('mu_boring', 0.0):g}, interesting sigma "
-                    f"{s.get('sigma_interesting', 10.0):g}, "
-                    f"{s.get('loss', 'huber')}):"
-                    f" {n} seeds per point, sigma_matched {s['sigma_matched']:.2f}",
+                    f"{algo.upper()}: boring reward {s.get('mu_boring', 0.0):g}, interesting sigma "
+                    f"{s.get('sigma_interesting', 10.0):g}, {s.get('loss', 'huber')} loss\n"
+                    f"{n} seeds per point, sigma_matched {s['sigma_matched']:.2f}",
                     fontsize=9,
                 )
-            else:
+            if i == len(metrics) - 1:
                 ax.set_xlabel("amount of noise c")
         axes[0][j].legend(fontsize=8, loc="lower left")
     fig.suptitle("Manipulative consultant: adaptivity or amount? (JAX engine)", fontsize=10)
