@@ -233,3 +233,79 @@ def test_the_layer_check_finds_each_import_that_runs_back_up():
         assert target in graph and target not in graph[module], (module, target)
         bad = layer_violations({**graph, module: graph[module] | {target}})
         assert [b for b in bad if b.startswith(f"{module} imports {target}:")], (module, target)
+
+
+# --------------------------------------------------------------------------------------------
+# Old names: aliases for users' code, never imported by asrn itself
+# --------------------------------------------------------------------------------------------
+
+
+def moved_aliases() -> dict[str, tuple[set[str], bool]]:
+    """``asrn`` module -> (the names it keeps as aliases of their new place through
+    :func:`asrn._moved.moved_names`, whether the module is nothing but those aliases). Read from
+    the source, importing nothing (the JAX engine's aliases need no jax here)."""
+    found = {}
+    for path in SRC.rglob("*.py"):
+        text = path.read_text(encoding="utf-8")
+        if "moved_names(" not in text or path.name == "_moved.py":
+            continue
+        tree = ast.parse(text)
+        namespace: dict = {}
+        for node in tree.body:  # the module's plain assignments (its map of moved names among them)
+            if isinstance(node, ast.Assign | ast.AnnAssign) and node.value is not None:
+                try:
+                    exec(compile(ast.Module([node], []), str(path), "exec"), namespace)
+                except Exception:  # an assignment from what the module imports: not the map
+                    pass
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "moved_names" and len(node.args) == 2:
+                names = set(eval(compile(ast.Expression(node.args[1]), str(path), "eval"), namespace))
+                own = [n for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef) and n.name != "__dir__"]
+                found[_module_name(path)] = (names, not own)
+    return found
+
+
+def alias_imports(graph_files: dict[str, Path], aliases: dict[str, tuple[set[str], bool]]) -> list[str]:
+    """Every import in ``asrn`` of an old name (or of a module that is only old names)."""
+    bad = []
+    for module, path in sorted(graph_files.items()):
+        is_package = path.name == "__init__.py"
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                bad += [f"{module} imports {a.name}" for a in node.names if aliases.get(a.name, (set(), False))[1]]
+            elif isinstance(node, ast.ImportFrom):
+                base = _resolve(module, is_package, node.level, node.module)
+                for a in node.names:
+                    if aliases.get(f"{base}.{a.name}", (set(), False))[1]:
+                        bad.append(f"{module} imports {base}.{a.name}")
+                    elif a.name in aliases.get(base, (set(), False))[0]:
+                        bad.append(f"{module} imports {base}.{a.name}")
+    return bad
+
+
+def _files() -> dict[str, Path]:
+    return {_module_name(p): p for p in SRC.rglob("*.py")}
+
+
+def test_asrn_imports_no_old_name_of_its_own():
+    """The aliases (``asrn.jax.cli``, ``asrn.jax.experiment``, ``asrn.jax.dose``, moved names of a
+    module) resolve to the experiments when used: an import of one from asrn would run back up."""
+    aliases = moved_aliases()
+    assert {"asrn.jax.cli", "asrn.jax.experiment", "asrn.jax.dose"} <= {m for m, (_, pure) in aliases.items() if pure}
+    bad = alias_imports(_files(), aliases)
+    assert bad == [], "imports of old names: " + "; ".join(bad)
+
+
+def test_the_alias_check_finds_an_import_of_an_old_name(tmp_path):
+    aliases = moved_aliases()
+    for text in (
+        "from asrn.jax.cli import main\n",
+        "from asrn.jax import cli\n",
+        "import asrn.jax.dose\n",
+        "from asrn.experiments.consultant.experiment import load_runs\n",
+    ):
+        path = tmp_path / "m.py"
+        path.write_text(text)
+        assert alias_imports({"asrn.experiments.consultant.cli": path}, aliases), text
+    path.write_text("from asrn.experiments.consultant_jax.cli import main\nimport asrn.jax.runner\n")
+    assert alias_imports({"asrn.experiments.consultant.cli": path}, aliases) == []
