@@ -190,3 +190,38 @@ def test_a_value_error_inside_a_run_is_a_crash_not_bad_input(monkeypatch, capsys
     monkeypatch.setattr(demo, "run_demo", refuses)
     assert main(["demo", "--smoke"]) == 2
     assert "r (rewards) must be finite" in capsys.readouterr().err
+
+
+def test_xla_running_out_of_memory_is_one_line_not_a_traceback(monkeypatch, capsys):
+    """A JAX program larger than memory (asrn suite with a --chunk too large once ended in jax's
+    traceback): one line naming what XLA could not allocate, exit status 1, as numpy's MemoryError."""
+    jnp = pytest.importorskip("jax.numpy")
+
+    def allocates(*args, **kwargs):
+        return jnp.zeros((10**13,), jnp.float32).block_until_ready()  # 40 TB
+
+    monkeypatch.setattr(demo, "run_demo", allocates)
+    assert main(["demo", "--smoke"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert err.startswith("asrn demo: error: out of memory: XLA: ") and "40000000000000 bytes" in err
+
+    from jax.errors import JaxRuntimeError
+
+    def fails(*args, **kwargs):  # any other error of jax's runtime is still a crash
+        raise JaxRuntimeError("INTERNAL: a kernel failed")
+
+    monkeypatch.setattr(demo, "run_demo", fails)
+    with pytest.raises(JaxRuntimeError):
+        main(["demo", "--smoke"])
+
+
+def test_only_xlas_allocation_failure_counts_as_out_of_memory():
+    from asrn.cli import is_out_of_memory
+
+    class JaxRuntimeError(RuntimeError):
+        pass
+
+    assert is_out_of_memory(JaxRuntimeError("INTERNAL: Error dispatching: Out of memory allocating 31621000000 bytes."))
+    assert not is_out_of_memory(JaxRuntimeError("INTERNAL: something else"))
+    assert not is_out_of_memory(RuntimeError("RESOURCE_EXHAUSTED"))  # not XLA's

@@ -5,7 +5,8 @@ Bad input ends with a one-line message and exit status 2, never a traceback. Bad
 asrn refuses itself: a :class:`asrn._io.UsageError`, or a ``ValueError`` raised by a ``raise`` in
 asrn's own code (every check of a setting, a spec or a file raises one, naming what it refuses).
 A ``ValueError`` raised anywhere else during a run (numpy, a library, an operation in asrn's code
-that was not a check) is a crash: its traceback is printed and the exit status is 1.
+that was not a check) is a crash: its traceback is printed and the exit status is 1. Memory that
+runs out (numpy's ``MemoryError``, XLA's ``RESOURCE_EXHAUSTED``) is one line and exit status 1.
 """
 
 from __future__ import annotations
@@ -101,6 +102,24 @@ def is_refusal(err: BaseException) -> bool:
     return linecache.getline(str(path), tb.tb_lineno).lstrip().startswith("raise")
 
 
+_XLA_ERRORS = ("JaxRuntimeError", "XlaRuntimeError")
+_OUT_OF_MEMORY = ("RESOURCE_EXHAUSTED", "Out of memory")
+
+
+def is_out_of_memory(err: BaseException) -> bool:
+    """Whether ``err`` is XLA failing to allocate (jax's runtime error, ``RESOURCE_EXHAUSTED``): a
+    run too large for the machine, told in one line as numpy's ``MemoryError`` is."""
+    return type(err).__name__ in _XLA_ERRORS and any(m in str(err) for m in _OUT_OF_MEMORY)
+
+
+def xla_message(err: BaseException) -> str:
+    """The line of XLA's message that says what it could not allocate."""
+    text = str(err)
+    start = min(i for i in (text.find(m) for m in _OUT_OF_MEMORY) if i >= 0)
+    line = text[start:].splitlines()[0].strip().rstrip(".")
+    return f"XLA: {line[:200]} (fewer runs at once, a smaller --chunk, needs less)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -124,6 +143,11 @@ def main(argv: list[str] | None = None) -> int:
         return status
     except MemoryError as err:  # numpy says how much it could not allocate
         print(clean_terminal(f"asrn {args.command}: error: out of memory: {err}".rstrip(": ")), file=sys.stderr)
+        return 1
+    except RuntimeError as err:
+        if not is_out_of_memory(err):
+            raise
+        print(clean_terminal(f"asrn {args.command}: error: out of memory: {xla_message(err)}"), file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"asrn {args.command}: interrupted", file=sys.stderr)

@@ -102,6 +102,8 @@ def test_a_jax_run_is_refused_while_another_command_holds_the_folder(tmp_path):
     with locked_dir(tmp_path, command="asrn study many-boring"):
         with pytest.raises(DirBusyError, match="in use by asrn study many-boring"):
             _jax_run(tmp_path, engine)
+        with pytest.raises(DirBusyError, match="in use by asrn study many-boring"):
+            _jax_run(tmp_path, engine, force=True)  # --force replaces files, never another command's run
         with pytest.raises(DirBusyError, match="in use by asrn study"):
             run_dose_response(tmp_path, ["dqn"], seeds=2, chunk=2, smoke=True, engine=engine, progress=False)
     assert not (tmp_path / "jax").exists() and not (tmp_path / "dqn").exists()
