@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from asrn.experiments.dose_response.config import DEFAULT_CONDITIONS, SHARE_THRESHOLD
+from asrn.experiments.dose_response.report import loss_label
 
 COLOURS = {"asrn": "tab:red", "uniform": "tab:blue", "inverted": "tab:green", "oracle-boring": "tab:purple"}
 NAMES = {
@@ -56,7 +57,7 @@ def plot_dose(summary: dict[str, Any]) -> Any:
                 n = next(iter(s["conditions"]["asrn"].values()))["n_seeds"]
                 ax.set_title(
                     f"{algo.upper()}: boring reward {s.get('mu_boring', 0.0):g}, interesting sigma "
-                    f"{s.get('sigma_interesting', 10.0):g}, {s.get('loss', 'huber')} loss\n"
+                    f"{s.get('sigma_interesting', 10.0):g}{loss_label(s)}\n"
                     f"{n} seeds per point, sigma_matched {s['sigma_matched']:.2f}",
                     fontsize=9,
                 )

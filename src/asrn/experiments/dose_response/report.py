@@ -230,7 +230,7 @@ def summarise(table: list[dict[str, str]], record: dict[str, Any]) -> dict[str, 
             "steps": config["steps"],
             "sigma_interesting": config.get("sigma_interesting", 10.0),
             "mu_boring": config.get("mu_boring", 0.0),
-            "loss": config.get("loss", "huber"),
+            "loss": config.get("loss", "huber") if algo == "dqn" else None,
             "conditions": cells,
             "comparisons": compared,
         }
@@ -266,8 +266,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         factors = "".join(f"; {k} scale {v:.3f}" for k, v in (s.get("factors") or {}).items())
         lines += [
             f"## {algo.upper()} ({s['steps']} steps, boring reward {s.get('mu_boring', 0.0):g}, "
-            f"interesting sigma {s.get('sigma_interesting', 10.0):g}, "
-            f"{s.get('loss', 'huber')} loss; sigma_matched = {shown}{factors})",
+            f"interesting sigma {s.get('sigma_interesting', 10.0):g}"
+            f"{loss_label(s)}; sigma_matched = {shown}{factors})",
             "",
             f"| condition | c | success | score IQM | share >= {SHARE_THRESHOLD:g} | noise RMS per noised / "
             "per learned reward | realised RMS on boring / interesting | seeds |",
@@ -296,6 +296,12 @@ def summary_markdown(summary: dict[str, Any]) -> str:
             )
         lines.append("")
     return "\n".join(lines)
+
+
+def loss_label(s: dict[str, Any]) -> str:
+    """``", huber loss"`` for DQN (whose TD loss is a setting); nothing for PPO."""
+    loss = s.get("loss", "huber")
+    return "" if loss is None else f", {loss} loss"
 
 
 def _num(x: Any) -> str:
