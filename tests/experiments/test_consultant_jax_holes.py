@@ -376,6 +376,33 @@ def test_without_the_jax_extra_the_sweep_entry_names_it():
     assert "consultant-jax" in res.stdout and "pip install 'asrn[jax]'" in res.stdout
 
 
+FLOAT32_CASES = [("--sigma", "1e39", "sigma_interesting"), ("--mu-boring", "-1e39", "mu_boring"),
+                 ("--sigma", "1e-40", "sigma_interesting")]  # fmt: skip
+
+
+@pytest.mark.parametrize("option, value, name", FLOAT32_CASES)
+def test_settings_float32_cannot_hold_are_refused_by_name_before_anything(tmp_path, monkeypatch, capsys, option, value,
+                                                                         name):  # fmt: skip
+    """--sigma 1e39 once trained on infinite rewards and wrote scores of 0 with exit status 0."""
+    monkeypatch.setattr(engine_module, "JaxEngine", FakeEngine)
+    monkeypatch.setenv("XLA_FLAGS", "")
+    out = tmp_path / "out"
+    base = ["consultant", "--engine", "jax", "--smoke", "--seeds", "1", "--no-progress", "--out", str(out)]
+    assert main([*base, f"{option}={value}"]) == 2
+    err = capsys.readouterr().err
+    assert f"{name} = {float(value):g} does not fit float32" in err and len(err.strip().splitlines()) == 1
+    engine = FakeEngine()
+    with pytest.raises(UsageError, match="sigma_interesting = 1e\\+39 does not fit float32"):
+        run_dose_response(out, ["dqn"], seeds=2, chunk=2, smoke=True, engine=engine, sigma=1e39, progress=False)
+    assert engine.programs == 0 and not out.exists()
+    from asrn.sweep.spec import parse_spec
+
+    spec = {"experiment": "consultant-jax", "seeds": [0], "grid": {"variant": ["none"]}}
+    with pytest.raises(ValueError, match="mu_interesting = 1e\\+39 does not fit float32"):
+        parse_spec({**spec, "params": {"smoke": True, "mu_interesting": 1e39}}).units()
+    assert main([*base, "--sigma", "3e38"]) == 0  # float32's largest magnitudes are taken
+
+
 # --------------------------------------------------------------------------------------------
 # Numbers that depend on the chunk
 # --------------------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ from asrn.experiments.consultant_jax.config import (
     asrn_fields,
     check_seeds,
 )
-from asrn.experiments.consultant_jax.engine import Engine, run_chunk
+from asrn.experiments.consultant_jax.engine import FIXED_BYTES, PPO_SLICE, Engine, JaxEngine, run_chunk
 
 
 @dataclass
@@ -51,6 +51,32 @@ class Study:
     first_chunk_seconds: float | None
     code_sha256: list[str] = field(default_factory=list)
     """The digests of the code of the chunks: one (the study's), or a legacy study's several."""
+
+
+FLOAT32_FIELDS = ("mu_boring", "mu_interesting", "sigma_interesting", "uniform_sigma")
+"""The settings that become float32 numbers of the runs (the bandit's rewards, the uniform noise)."""
+_F32 = np.finfo(np.float32)
+
+
+def float32_problem(name: str, value: float) -> str | None:
+    """Why float32 cannot hold ``value`` (a finite magnitude above its largest or, 0 aside, below its
+    smallest normal number: infinite, or a subnormal that loses its digits), or None if it can."""
+    x = abs(float(value))
+    if x == 0.0 or float(_F32.tiny) <= x <= float(_F32.max):
+        return None
+    return (
+        f"{name} = {float(value):.6g} does not fit float32 (magnitudes {float(_F32.tiny):.3g} to "
+        f"{float(_F32.max):.3g}, or 0): the JAX engine computes its runs in float32"
+    )
+
+
+def check_float32(config: JaxConsultantConfig) -> None:
+    """Refuse (:class:`UsageError`, by name) a setting of :data:`FLOAT32_FIELDS` float32 cannot hold:
+    a run would draw infinite rewards (or none at the value asked for) and report what they gave."""
+    for name in FLOAT32_FIELDS:
+        problem = float32_problem(name, getattr(config, name))
+        if problem:
+            raise UsageError(problem)
 
 
 def parse_label(label: str) -> Condition:
@@ -205,6 +231,7 @@ class PhasedStudy:
         from asrn.jax.runner import ChunkStore, check_runs, layout
 
         self.out, self.folder, self.config, self.engine = Path(out), folder, config, engine
+        check_float32(config)
         self.matched_from = matched_from = Condition("asrn", 1.0) if matched_from is None else matched_from
         self.seeds, self.seed_start = check_seeds(seeds, seed_start)
         self.phases = [list(p) for p in phases if p]
@@ -380,8 +407,6 @@ def batch_bytes(engine: Any, config: JaxConsultantConfig) -> Callable[[int], flo
     with the scheme's calibration buffer counted (``K`` updates and rewards per run and their sort,
     ``K`` being a tenth of a run's learned transitions: at a long ``--steps`` the largest array of
     all). ``None`` for an engine that gives no estimate."""
-    from asrn.experiments.consultant_jax.engine import FIXED_BYTES, PPO_SLICE, JaxEngine
-
     estimate = getattr(engine, "estimate_bytes", None)
     if estimate is None:
         return None
@@ -459,8 +484,11 @@ __all__ = [
     "LEGACY_FIELDS",
     "PhasedStudy",
     "Study",
+    "FLOAT32_FIELDS",
     "batch_bytes",
+    "check_float32",
     "engine_code",
+    "float32_problem",
     "matched_record",
     "normalise_row",
     "parse_label",

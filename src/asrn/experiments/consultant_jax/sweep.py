@@ -20,6 +20,7 @@ import numpy as np
 
 from asrn._io import UsageError
 from asrn._validate import check_real
+from asrn.experiments.consultant_jax.chunks import FLOAT32_FIELDS, float32_problem
 from asrn.experiments.consultant_jax.config import (
     MATCHED,
     ROW_COLUMNS,
@@ -48,6 +49,10 @@ class JaxConsultantParams(JaxConsultantConfig):
         except UsageError as err:
             raise ValueError(str(err)) from None
         check_real("matched_sigma", self.matched_sigma, low=0.0)
+        for name in (*FLOAT32_FIELDS, "matched_sigma"):  # refused when the spec is read, not by every unit
+            problem = float32_problem(name, getattr(self, name))
+            if problem:
+                raise ValueError(problem)
         if self.variant == MATCHED and not self.matched_sigma > 0:
             raise ValueError("variant 'uniform-matched' needs matched_sigma > 0: the RMS noise of the asrn runs")
 
