@@ -403,6 +403,29 @@ def test_settings_float32_cannot_hold_are_refused_by_name_before_anything(tmp_pa
     assert main([*base, "--sigma", "3e38"]) == 0  # float32's largest magnitudes are taken
 
 
+def test_amounts_whose_noise_float32_cannot_hold_are_refused_by_name(tmp_path):
+    """--amounts 1 1e39 once ran asrn and uniform with infinite noise and wrote scores of 0."""
+    engine = FakeEngine()
+    kw = {"seeds": 2, "chunk": 2, "smoke": True, "progress": False}
+    out = tmp_path / "out"
+    with pytest.raises(UsageError, match=r"^asrn@1e\+39: asrn_scale = 1e\+39 does not fit float32"):
+        run_dose_response(out, ["dqn"], engine=engine, amounts=[0, 1, 1e39], **kw)
+    assert engine.programs == 0 and not out.exists()
+    # An amount times the sigma measured from the asrn runs (2 here): refused before the phase runs.
+    with pytest.raises(UsageError, match=r"uniform-matched@3e\+38: uniform_sigma = 6(\.\d+)?e\+38 does not fit"):
+        run_dose_response(out, ["dqn"], engine=engine, amounts=[1, 3e38], **kw)
+    assert sorted(p.name for p in (out / "dqn" / "chunks").iterdir()) == ["p0-0000.json", "p0-0000.npz"]
+    from asrn.sweep.spec import parse_spec
+
+    spec = {"experiment": "consultant-jax", "seeds": [0], "params": {"smoke": True}}
+    with pytest.raises(ValueError, match=r"uniform@4e\+39: always_sigma = 4e\+38 does not fit float32"):
+        parse_spec({**spec, "grid": {"variant": ["uniform"], "amount": [4e39]}}).units()
+    assert len(parse_spec({**spec, "grid": {"variant": ["uniform"], "amount": [4e38]}}).units()) == 1  # 4e37
+    with pytest.raises(ValueError, match=r"uniform-matched@1e\+38: uniform_sigma = 1e\+39 does not fit float32"):
+        parse_spec({**spec, "params": {"smoke": True, "matched_sigma": 10.0},
+                    "grid": {"variant": ["uniform-matched"], "amount": [1e38]}}).units()  # fmt: skip
+
+
 # --------------------------------------------------------------------------------------------
 # Numbers that depend on the chunk
 # --------------------------------------------------------------------------------------------

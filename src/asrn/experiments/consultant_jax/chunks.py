@@ -79,6 +79,25 @@ def check_float32(config: JaxConsultantConfig) -> None:
             raise UsageError(problem)
 
 
+NOISE_NUMBERS = ("asrn_scale", "uniform_sigma", "always_sigma")
+"""A condition's noise numbers that scale with its amount (:meth:`~.config.Condition.noise`)."""
+
+
+def check_noise(config: JaxConsultantConfig, condition: Condition, matched: Any = None) -> None:
+    """Refuse (:class:`UsageError`, by name) a condition whose noise numbers float32 cannot hold (an
+    amount of 1e39 ran with infinite noise). ``matched``: uniform-matched's sigma or record, once
+    measured; before it, a condition that needs it has its amount checked alone."""
+    try:
+        numbers: tuple[float, ...] = condition.noise(config, matched)[: len(NOISE_NUMBERS)]
+        names: tuple[str, ...] = NOISE_NUMBERS
+    except ValueError:  # its sigma (or scale) is measured from the runs of an earlier phase
+        numbers, names = (condition.amount,), ("amount",)
+    for name, value in zip(names, numbers, strict=True):
+        problem = float32_problem(name, value)
+        if problem:
+            raise UsageError(f"{condition.label}: {problem}")
+
+
 def parse_label(label: str) -> Condition:
     """The :class:`Condition` of a label (``asrn``, ``uniform-matched@0.25``)."""
     variant, _, amount = str(label).partition("@")
@@ -245,6 +264,8 @@ class PhasedStudy:
             for c in phase:
                 if c.variant in ALLOCATIONS and PROBES[c.variant] not in earlier:
                     raise UsageError(f"{c.variant} needs its {PROBES[c.variant]} runs in an earlier phase (its scale)")
+        for c in (c for p in self.phases for c in p):
+            check_noise(config, c)
         check_runs(self.seeds, sum(len(p) for p in self.phases))  # before any seed is laid out
         self.matched_file = matched_file
         self.label = label or f"jax {config.algo}"
@@ -316,6 +337,8 @@ class PhasedStudy:
                         matched = with_factors(matched, rows, controls)
                     outdir.write_json(self.matched_file, matched, allow_nan=False)
                     sigma = matched
+                for c in phase:  # the measured sigma times an amount: before any run of the phase
+                    check_noise(self.config, c, sigma)
 
                 def compute(chunk: Any, phase: list[Condition] = phase, sigma: dict[str, Any] | None = sigma):
                     batch = len(phase) * len(chunk.seeds)
@@ -485,8 +508,10 @@ __all__ = [
     "PhasedStudy",
     "Study",
     "FLOAT32_FIELDS",
+    "NOISE_NUMBERS",
     "batch_bytes",
     "check_float32",
+    "check_noise",
     "engine_code",
     "float32_problem",
     "matched_record",

@@ -20,7 +20,7 @@ import numpy as np
 
 from asrn._io import UsageError
 from asrn._validate import check_real
-from asrn.experiments.consultant_jax.chunks import FLOAT32_FIELDS, float32_problem
+from asrn.experiments.consultant_jax.chunks import FLOAT32_FIELDS, check_noise, float32_problem
 from asrn.experiments.consultant_jax.config import (
     MATCHED,
     ROW_COLUMNS,
@@ -53,6 +53,10 @@ class JaxConsultantParams(JaxConsultantConfig):
             problem = float32_problem(name, getattr(self, name))
             if problem:
                 raise ValueError(problem)
+        try:
+            check_noise(self, Condition(self.variant, self.amount), self.matched_sigma or None)
+        except UsageError as err:
+            raise ValueError(str(err)) from None
         if self.variant == MATCHED and not self.matched_sigma > 0:
             raise ValueError("variant 'uniform-matched' needs matched_sigma > 0: the RMS noise of the asrn runs")
 
