@@ -233,6 +233,20 @@ def test_a_long_run_is_refused_counting_the_schemes_calibration_buffer(tmp_path,
     assert batch_bytes(engine, ppo)(50) == batch_bytes(engine, ppo)(1) >= 16 * ppo_k
 
 
+@pytest.mark.parametrize("algo", ["dqn", "ppo"])
+def test_the_engines_own_estimate_counts_the_schemes_calibration_buffer(algo):
+    """JaxEngine.estimate_bytes passes ASRN's K to the agent's estimate: at --steps 10**9 its
+    calibration buffer (16 bytes a transition of K, per run a call trains) is in the engine's number."""
+    pytest.importorskip("asrn.jax.dqn")
+    engine = engine_module.JaxEngine()
+    config = JaxConsultantConfig(algo=algo, smoke=True, steps=10**9)
+    agent = engine.agent_config(config)
+    k = engine.calibration(config, agent)
+    module = engine._agent_module(algo)
+    without = engine_module.FIXED_BYTES + module.estimate_bytes(agent, (config.n_features,), 2, 1)
+    assert engine.estimate_bytes(config, 1) >= without + 16 * k
+
+
 # --------------------------------------------------------------------------------------------
 # Silent or late
 # --------------------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ from asrn.experiments.consultant_jax.config import (
     asrn_fields,
     check_seeds,
 )
-from asrn.experiments.consultant_jax.engine import FIXED_BYTES, PPO_SLICE, Engine, JaxEngine, run_chunk
+from asrn.experiments.consultant_jax.engine import Engine, run_chunk
 
 
 @dataclass
@@ -426,25 +426,14 @@ class PhasedStudy:
 
 def batch_bytes(engine: Any, config: JaxConsultantConfig) -> Callable[[int], float] | None:
     """The memory (bytes) a program of ``n`` runs of ``engine`` needs, as a function of ``n``: the
-    engine's ``estimate_bytes``; for :class:`~.engine.JaxEngine` at least the agent's own estimate
-    with the scheme's calibration buffer counted (``K`` updates and rewards per run and their sort,
-    ``K`` being a tenth of a run's learned transitions: at a long ``--steps`` the largest array of
-    all). ``None`` for an engine that gives no estimate."""
+    engine's ``estimate_bytes`` (:meth:`~.engine.JaxEngine.estimate_bytes` counts the scheme's
+    calibration buffer, ``K`` updates and rewards per run and their sort, ``K`` being a tenth of a
+    run's learned transitions: at a long ``--steps`` the largest array of all). ``None`` for an
+    engine that gives no estimate."""
     estimate = getattr(engine, "estimate_bytes", None)
     if estimate is None:
         return None
-    if not isinstance(engine, JaxEngine):
-        return lambda n: float(estimate(config, n))
-    module = engine._agent_module(config.algo)
-    agent = engine.agent_config(config)
-    calibration = engine.calibration(config, agent)
-
-    def needed(n: int) -> float:
-        per_call = min(n, PPO_SLICE) if config.algo == "ppo" else n  # PPO trains its runs one call at a time
-        own = module.estimate_bytes(agent, (config.n_features,), 2, per_call, calibration=calibration)
-        return float(max(estimate(config, n), FIXED_BYTES + own))
-
-    return needed
+    return lambda n: float(estimate(config, n))
 
 
 def engine_code(engine: Any, config: JaxConsultantConfig) -> dict[str, str]:

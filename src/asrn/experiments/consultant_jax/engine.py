@@ -152,12 +152,14 @@ class JaxEngine:
 
     def estimate_bytes(self, config: JaxConsultantConfig, batch: int) -> int:
         """Memory of a program of ``batch`` runs (:data:`FIXED_BYTES` and the agent's own estimate of
-        the runs one call trains: PPO trains :data:`PPO_SLICE` at a time)."""
+        the runs one call trains, the scheme's calibration buffer of ``K`` per run counted: PPO trains
+        :data:`PPO_SLICE` at a time)."""
         module = self._agent_module(config.algo)
         agent = self.agent_config(config)
         per_call = min(batch, PPO_SLICE) if config.algo == "ppo" else batch
         n_actions, obs_shape = 2, (config.n_features,)
-        return FIXED_BYTES + int(module.estimate_bytes(agent, obs_shape, n_actions, per_call))
+        calibration = self.calibration(config, agent)
+        return FIXED_BYTES + int(module.estimate_bytes(agent, obs_shape, n_actions, per_call, calibration=calibration))
 
     def program(self, config: JaxConsultantConfig, batch: int) -> Program:
         """The compiled batch (kept: a later run of the same settings and shape reuses its compile)."""
