@@ -63,7 +63,7 @@ def plot_dose(summary: dict[str, Any]) -> Any:
                 )
             if i == len(metrics) - 1:
                 ax.set_xlabel("amount of noise c")
-        axes[0][j].legend(fontsize=8, loc="lower left")
+        axes[0][j].legend(fontsize=8, loc="best")
     fig.suptitle("Manipulative consultant: adaptivity or amount? (JAX engine)", fontsize=10)
     fig.tight_layout()
     return fig
