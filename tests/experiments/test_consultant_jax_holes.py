@@ -355,6 +355,15 @@ def test_a_refused_command_creates_nothing(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("start", ["-1", str(2**40), str(2**63)])
+def test_a_seed_start_out_of_range_names_the_range_the_jax_engine_takes(tmp_path, capsys, start):
+    out = tmp_path / "new"
+    assert main(["consultant", "--engine", "jax", "--seeds", "2", "--seed-start", start, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--seed-start must be an integer in [0, 2**32)" in err and "2**63" not in err
+    assert not out.exists()
+
+
 def test_without_the_jax_extra_the_command_says_so_in_one_line(tmp_path):
     out = tmp_path / "out"
     code = (

@@ -7,12 +7,13 @@ it before anything is created or compiled.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from asrn._io import UsageError
-from asrn._validate import check_choice, check_int, check_real, check_seed
+from asrn._validate import check_choice, check_int, check_real
 
 ALGOS = ("dqn", "ppo")
 VARIANTS = ("none", "uniform", "uniform-matched", "asrn")
@@ -233,7 +234,10 @@ def check_seeds(seeds: int, seed_start: int, option: str = "--seeds") -> tuple[i
     """``(seeds, seed_start)`` checked: a count >= 1 from a start, every seed in ``[0, 2**32)``
     (the range the JAX engine takes: :data:`SEED_LIMIT`)."""
     seeds = check_int(option, seeds, minimum=1)
-    start = check_seed(seed_start, "--seed-start")
+    if isinstance(seed_start, bool) or not isinstance(seed_start, numbers.Integral) or not 0 <= seed_start < SEED_LIMIT:
+        shown = repr(seed_start) if len(repr(seed_start)) <= 40 else repr(seed_start)[:37] + "..."
+        raise ValueError(f"--seed-start must be an integer in [0, 2**32) (the seeds the JAX engine takes), got {shown}")
+    start = int(seed_start)
     last = start + seeds - 1
     if last >= SEED_LIMIT:
         raise UsageError(f"the JAX engine takes seeds in [0, 2**32), got up to {last} (--seed-start + --seeds - 1)")
