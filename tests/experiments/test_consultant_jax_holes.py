@@ -364,6 +364,16 @@ def test_a_seed_start_out_of_range_names_the_range_the_jax_engine_takes(tmp_path
     assert not out.exists()
 
 
+@pytest.mark.parametrize(("argv", "least"), [(["--steps", "1"], 50), (["--steps", "3", "--smoke"], 8)])
+def test_too_few_steps_for_the_curves_name_the_option_the_command_line_offers(tmp_path, capsys, argv, least):
+    out = tmp_path / "new"
+    assert main(["consultant", "--engine", "jax", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--steps must be at least {least} (curve_points: the points of the TD-loss curves), got" in err
+    assert not out.exists()
+    assert JaxConsultantConfig(steps=50).curve_points == JaxConsultantConfig().curve_points == 50
+
+
 def test_without_the_jax_extra_the_command_says_so_in_one_line(tmp_path):
     out = tmp_path / "out"
     code = (

@@ -131,7 +131,10 @@ class JaxConsultantConfig:
         if self.algo != "dqn" and self.loss != "huber":
             raise ValueError(f"loss {self.loss!r} is a setting of DQN; PPO has no TD loss to change")
         if self.curve_points > self.steps:
-            raise ValueError(f"curve_points must be <= steps ({self.steps}), got {self.curve_points}")
+            raise ValueError(
+                f"--steps must be at least {self.curve_points} (curve_points: the points of the TD-loss curves), "
+                f"got {self.steps}"
+            )
 
     def _sb3(self) -> Any:
         """The SB3 engine's config of the same run (its budget, smoke settings and K rule)."""
