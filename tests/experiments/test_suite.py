@@ -46,6 +46,27 @@ def test_bad_input_is_refused_in_one_line_before_anything_is_written(tmp_path, c
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    ("argv", "seeds"),
+    [([], 30), (["--smoke"], 2), (["--smoke", "--seeds", "30"], 30), (["--smoke", "--seeds", "5"], 5)],
+)
+def test_smoke_sizes_only_an_absent_seeds(tmp_path, monkeypatch, argv, seeds):
+    pytest.importorskip("gymnax")
+    from asrn._io import UsageError
+    from asrn.experiments.suite import run
+
+    seen = []
+
+    def stop(out, config, force):
+        seen.append(config)
+        raise UsageError("stopped before anything ran")
+
+    monkeypatch.setattr(run, "check", stop)
+    out = tmp_path / "suite"
+    assert main(["suite", "--tasks", "DeepBandit-asrn", "--out", str(out), *argv]) == 2
+    assert [c.seeds for c in seen] == [seeds] and not out.exists()
+
+
 def test_a_foreign_file_at_a_chunk_path_is_refused_before_anything_runs(tmp_path, tiny, capsys):
     from asrn.experiments.suite.run import check
 

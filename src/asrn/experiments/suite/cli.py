@@ -10,6 +10,8 @@ from asrn._io import OutputDir, UsageError, locked_dir
 
 SMOKE_TASKS = ("Catch-bsuite", "DeepBandit-asrn")
 SMOKE_SEEDS = 2
+SEEDS = 30
+"""Seeds per (task, algo, condition) when ``--seeds`` is absent (:data:`SMOKE_SEEDS` with ``--smoke``)."""
 
 
 def register(subparsers) -> None:
@@ -37,7 +39,13 @@ def register(subparsers) -> None:
     p.add_argument("--tasks", nargs="+", metavar="TASK", help="task ids or groups (default: every task but MinAtar)")
     p.add_argument("--algo", nargs="+", default=["dqn", "ppo"], choices=["dqn", "ppo"], help="algorithms")
     p.add_argument("--variant", nargs="+", default=["none", "asrn", "uniform-matched"], metavar="V", help="conditions")
-    p.add_argument("--seeds", type=int, default=30, metavar="N", help="seeds per (task, algo, condition)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"seeds per (task, algo, condition) (default {SEEDS}; --smoke: {SMOKE_SEEDS})",
+    )
     p.add_argument("--seed-start", type=int, default=0, metavar="S", help="the first seed: seeds S .. S+N-1")
     p.add_argument("--chunk", type=int, default=10, metavar="C", help="seeds per compiled call and file")
     p.add_argument(
@@ -50,7 +58,10 @@ def register(subparsers) -> None:
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="where chunks run")
     p.add_argument("--address", default=None, help="--backend ray: the cluster to join (default: a local one)")
     p.add_argument(
-        "--smoke", action="store_true", help="two small tasks, 2 seeds, tiny networks: its numbers mean nothing"
+        "--smoke",
+        action="store_true",
+        help=f"two small tasks and {SMOKE_SEEDS} seeds unless --tasks or --seeds name others, tiny networks: "
+        "its numbers mean nothing",
     )
     p.add_argument("--force", action="store_true", help="discard the runs an earlier call left in --out and start over")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -91,9 +102,10 @@ def _main(args: argparse.Namespace) -> int:
 
     tasks = list(args.tasks or [])
     seeds = args.seeds
+    if seeds is None:
+        seeds = SMOKE_SEEDS if args.smoke else SEEDS
     if args.smoke:
         tasks = tasks or list(SMOKE_TASKS)
-        seeds = min(seeds, SMOKE_SEEDS) if args.seeds != 30 else SMOKE_SEEDS
     try:
         config = SuiteConfig(
             tasks=tuple(tasks),
