@@ -26,6 +26,32 @@ the environments and both algorithms, in env-steps per second of this process's 
 lines above it give each algorithm's, the smaller of its environments', and every ratio in wall
 time too).
 
+After each environment's and algorithm's rates, its compute ceiling: the float32 FLOPs of its
+training per env step, counted from its config (:func:`config_flops`), the measured rate of one
+XLA thread on the largest dense layer at the training batch (:func:`matmul_rate`: ``tanh(x @ W)``
+in a jitted ``lax.fori_loop``, about 1 s after a warm-up call), the GFLOP/s each engine achieved
+(FLOPs per step times its env-steps/s) as a fraction of that rate, and the largest per-seed
+JAX / SB3 ratio the rate allows (the matmul rate over SB3's achieved GFLOP/s: a JAX program running
+every dense layer at the measured matmul rate, doing nothing else). The counting rule: a dense
+layer ``[m, k] x [k, n]`` is ``2 m k n`` FLOPs (biases, activations, losses, the optimiser, the
+replay buffer and the environment are not counted); a backward pass is twice its forward.
+
+- DQN: per gradient step, the online network's forward and backward on the batch
+  (``batch_size`` rows) plus the target network's forward on the batch, i.e. four forwards of
+  ``batch_size`` rows; the run's gradient steps (``n_updates``: ``gradient_steps`` per block of
+  ``train_freq`` env steps, ``-1`` meaning ``train_freq``, none in the blocks before
+  ``learning_starts``) spread over its steps; plus one forward of one row per env step (acting,
+  counted on every step as the JAX program computes it).
+- PPO: per rollout of ``n_envs * n_steps`` transitions, one forward of both networks (the policy's
+  MLP to ``n_actions`` logits and the value's MLP to one value, separate) on every transition for
+  acting and the values, then ``n_epochs`` passes over the rollout of forward and backward of both:
+  ``(1 + 3 n_epochs)`` forwards of both networks per env step (the rollout's last values and the
+  truncation bootstraps left out).
+
+The observation's size and the number of actions are the gymnax environment's
+(``observation_space(params).shape``, ``num_actions``). A convolutional torso (MinAtar's images)
+is not counted: its ceiling is skipped with the reason printed.
+
     python benchmarks/bench_suite.py                           # the table's budgets (50000 to 100000 steps)
     python benchmarks/bench_suite.py --steps 20000             # shorter (the same steps for every engine)
     python benchmarks/bench_suite.py --steps 2000 --seeds 4    # a quick look (its numbers mean little)
@@ -45,8 +71,9 @@ import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import glob  # noqa: E402
 import json  # noqa: E402
+import math  # noqa: E402
 import time  # noqa: E402
-from typing import Any  # noqa: E402
+from typing import Any, NamedTuple  # noqa: E402
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
@@ -224,6 +251,222 @@ def jax_rate(task: Any, algo: str, n: int, repeats: int) -> tuple[Rate, Rate]:
 
 
 # --------------------------------------------------------------------------------------------
+# The compute ceiling
+# --------------------------------------------------------------------------------------------
+
+
+class FlopCount(NamedTuple):
+    """The float32 FLOPs of a training run's dense layers, per env step (the counting rule of the
+    module's docstring)."""
+
+    per_step: float
+    """FLOPs per env step, the run's average."""
+    forward: int
+    """FLOPs of one forward pass of one row (DQN: the Q-network; PPO: the policy and the value together)."""
+    batch: int
+    """Rows of the training's forward and backward passes (DQN's ``batch_size``, PPO's minibatch)."""
+    layer: tuple[int, int]
+    """The largest dense layer's ``(k, n)`` (the most ``k * n``; the first of equals)."""
+    detail: str
+    """How ``per_step`` is made, in words."""
+
+
+def mlp_layers(n_in: int, hidden: tuple[int, ...], n_out: int) -> list[tuple[int, int]]:
+    """The ``(k, n)`` of each dense layer of an MLP from ``n_in`` inputs through ``hidden`` to ``n_out``."""
+    widths = [int(n_in), *(int(w) for w in hidden), int(n_out)]
+    if min(widths) < 1:
+        raise ValueError(f"every width must be >= 1, got {widths}")
+    return list(zip(widths[:-1], widths[1:], strict=True))
+
+
+def dense_flops(m: int, k: int, n: int) -> int:
+    """FLOPs of ``[m, k] x [k, n]``: ``2 m k n``."""
+    return 2 * int(m) * int(k) * int(n)
+
+
+def forward_flops(layers: list[tuple[int, int]], rows: int = 1) -> int:
+    """FLOPs of one forward pass of ``rows`` rows through the dense ``layers``."""
+    return sum(dense_flops(rows, k, n) for k, n in layers)
+
+
+def _largest(layers: list[tuple[int, int]]) -> tuple[int, int]:
+    return max(layers, key=lambda kn: kn[0] * kn[1])
+
+
+def dqn_flops(
+    n_obs: int,
+    n_actions: int,
+    hidden: tuple[int, ...],
+    batch_size: int,
+    train_freq: int,
+    gradient_steps: int,
+    steps: int | None = None,
+    learning_starts: int = 0,
+) -> FlopCount:
+    """DQN's FLOPs per env step: ``n_updates * 4 * F(batch_size) / steps + F(1)``, ``F(m)`` one forward
+    of ``m`` rows of the Q-network (online forward + backward, 3 F, and the target's forward, F, per
+    gradient step; one forward per env step to act). ``gradient_steps=-1`` is ``train_freq``; with
+    ``steps`` the blocks before ``learning_starts`` (``(k + 1) * train_freq <= learning_starts``) make
+    none (the config's ``n_updates``), without it every block makes its gradient steps."""
+    if gradient_steps == 0 or gradient_steps < -1 or train_freq < 1 or batch_size < 1:
+        raise ValueError(
+            f"gradient_steps >= 1 or -1, train_freq and batch_size >= 1; got {gradient_steps}, "
+            f"{train_freq}, {batch_size}"
+        )
+    layers = mlp_layers(n_obs, hidden, n_actions)
+    grad = int(train_freq) if gradient_steps == -1 else int(gradient_steps)
+    if steps is None:
+        updates_per_step = grad / int(train_freq)
+    else:
+        blocks = int(steps) // int(train_freq)
+        updates_per_step = (blocks - int(learning_starts) // int(train_freq)) * grad / int(steps)
+    update = 4 * forward_flops(layers, batch_size)
+    act = forward_flops(layers)
+    return FlopCount(
+        per_step=updates_per_step * update + act,
+        forward=act,
+        batch=int(batch_size),
+        layer=_largest(layers),
+        detail=f"{updates_per_step:.3g} updates/step x {update / 1e6:.3g} MFLOP + act {act / 1e6:.3g} MFLOP",
+    )
+
+
+def ppo_flops(n_obs: int, n_actions: int, hidden: tuple[int, ...], n_epochs: int, batch_size: int) -> FlopCount:
+    """PPO's FLOPs per env step: ``(1 + 3 n_epochs) * (F_pi + F_v)``, one-row forwards of the policy's
+    MLP (to ``n_actions``) and the value's (to 1): one forward of both per transition to act and
+    value it, ``n_epochs`` forward + backward passes of both over the rollout (its minibatches
+    together cover it once per epoch, whatever ``batch_size``, which is the passes' rows)."""
+    if n_epochs < 1 or batch_size < 1:
+        raise ValueError(f"n_epochs and batch_size must be >= 1, got {n_epochs}, {batch_size}")
+    pi, vf = mlp_layers(n_obs, hidden, n_actions), mlp_layers(n_obs, hidden, 1)
+    both = forward_flops(pi) + forward_flops(vf)
+    passes = 1 + 3 * int(n_epochs)
+    return FlopCount(
+        per_step=float(passes * both),
+        forward=both,
+        batch=int(batch_size),
+        layer=_largest(pi + vf),
+        detail=f"1 + 3 x {n_epochs} epochs = {passes} forwards x {both / 1e3:.3g} kFLOP, policy + value",
+    )
+
+
+def config_flops(cfg: Any, algo: str, obs_shape: tuple[int, ...], n_actions: int) -> FlopCount:
+    """:func:`dqn_flops` or :func:`ppo_flops` of the agent config ``cfg`` (a ``DQNConfig`` or a
+    ``PPOConfig``) for observations of ``obs_shape``; ``ValueError`` for a convolutional torso
+    (``torso="conv"``, or ``"auto"`` on an image of rank 3), which is not counted."""
+    shape = tuple(int(d) for d in obs_shape)
+    torso = cfg.torso if cfg.torso != "auto" else ("conv" if len(shape) == 3 else "mlp")
+    if torso != "mlp":
+        raise ValueError(f"a convolutional torso (observation {shape}) is not counted, only MLPs")
+    n_obs = math.prod(shape)
+    if algo == "dqn":
+        return dqn_flops(
+            n_obs,
+            n_actions,
+            cfg.hidden,
+            cfg.batch_size,
+            cfg.train_freq,
+            cfg.gradient_steps,
+            steps=cfg.steps,
+            learning_starts=cfg.learning_starts,
+        )
+    if algo == "ppo":
+        return ppo_flops(n_obs, n_actions, cfg.hidden, cfg.n_epochs, cfg.batch_size)
+    raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+
+
+def task_flops(task: Any, algo: str) -> FlopCount:
+    """:func:`config_flops` of the task's config, on its gymnax environment as :func:`jax_program` builds it."""
+    from asrn.experiments.suite import engine
+
+    env, env_params = engine.build_env(task, wrapped=True)
+    shape = tuple(env.observation_space(env_params).shape)
+    return config_flops(jax_config(task, algo), algo, shape, int(env.num_actions))
+
+
+def matmul_rate(m: int, k: int, n: int, seconds: float = 1.0) -> Rate:
+    """GFLOP/s (of CPU time, of wall time) of ``x = tanh(x @ W)``, ``x`` f32[m, k], ``W`` f32[k, n],
+    in a jitted ``lax.fori_loop`` (for ``k != n`` each iteration is ``tanh(tanh(x @ W) @ W.T)``, two
+    products of ``2 m k n``), on this process's XLA threads: a warm-up call, loops doubled until one
+    takes 0.1 s, then one of about ``seconds`` timed. Only the products are counted."""
+    import jax
+    import jax.numpy as jnp
+
+    square = k == n
+
+    @jax.jit
+    def loop(x, w, iters):
+        def body(_, x):
+            y = jnp.tanh(x @ w)
+            return y if square else jnp.tanh(y @ w.T)
+
+        return jax.lax.fori_loop(0, iters, body, x)
+
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.standard_normal((m, k)), jnp.float32)
+    w = jnp.asarray(rng.standard_normal((k, n)) * (2.0 / math.sqrt(k)), jnp.float32)  # gain 2: no decay to 0
+
+    def timed(iters: int) -> Rate:
+        cpu, wall = time.process_time(), time.perf_counter()
+        jax.block_until_ready(loop(x, w, jnp.int32(iters)))
+        return Rate(time.process_time() - cpu, time.perf_counter() - wall)
+
+    timed(1)  # the compile and a first call
+    iters = 8
+    while (t := timed(iters)).wall < 0.1 and iters < 2**30:
+        iters *= 2
+    iters = max(1, math.ceil(iters * seconds / max(t.wall, 1e-9)))
+    t = timed(iters)
+    flops = iters * dense_flops(m, k, n) * (1 if square else 2)
+    return Rate(flops / t.cpu / 1e9, flops / t.wall / 1e9)
+
+
+def ceiling(count: FlopCount, mm: Rate, rates: dict[str, Rate]) -> dict[str, Any]:
+    """The ceiling's figures: per engine (``rates``: env-steps/s) its achieved GFLOP/s (``count``'s
+    FLOPs per step times its rate) and their fraction of the matmul rate ``mm``, per clock; with
+    ``"sb3"`` among them, ``max_per_seed_{cpu,wall}``: the matmul rate over SB3's achieved rate."""
+    out: dict[str, Any] = {
+        "flops_per_step": count.per_step,
+        "forward_flops": count.forward,
+        "flops_detail": count.detail,
+        "matmul_shape": [count.batch, *count.layer],
+        "matmul_gflops_cpu": mm.cpu,
+        "matmul_gflops_wall": mm.wall,
+    }
+    for name, rate in rates.items():
+        for clock in ("cpu", "wall"):
+            achieved = count.per_step * getattr(rate, clock) / 1e9
+            out[f"{name}_gflops_{clock}"] = achieved
+            out[f"{name}_fraction_{clock}"] = achieved / getattr(mm, clock)
+    if "sb3" in rates:
+        for clock in ("cpu", "wall"):
+            out[f"max_per_seed_{clock}"] = getattr(mm, clock) / out[f"sb3_gflops_{clock}"]
+    return out
+
+
+def ceiling_lines(count: FlopCount, c: dict[str, Any], labels: dict[str, str]) -> list[str]:
+    """The ceiling's printed lines (``labels``: the engines of ``c``, as printed)."""
+    m, k, n = c["matmul_shape"]
+    lines = [
+        f"  compute ceiling: {count.per_step / 1e6:.3g} MFLOP/env step ({count.detail})",
+        f"    matmul [{m},{k}]x[{k},{n}], 1 XLA thread: {c['matmul_gflops_cpu']:.1f} GFLOP/s CPU "
+        f"({c['matmul_gflops_wall']:.1f} wall)",
+        "    achieved GFLOP/s CPU (wall), fraction of the matmul's: "
+        + "; ".join(
+            f"{label} {c[f'{name}_gflops_cpu']:.2f} ({c[f'{name}_gflops_wall']:.2f}) "
+            f"{c[f'{name}_fraction_cpu']:.3f} ({c[f'{name}_fraction_wall']:.3f})"
+            for name, label in labels.items()
+        ),
+    ]
+    if "max_per_seed_cpu" in c:
+        lines.append(
+            f"    largest per-seed JAX/SB3 the matmul rate allows: {c['max_per_seed_cpu']:.1f}x CPU "
+            f"({c['max_per_seed_wall']:.1f}x wall)"
+        )
+    return lines
+
+
+# --------------------------------------------------------------------------------------------
 # The suite's time so far
 # --------------------------------------------------------------------------------------------
 
@@ -339,6 +582,18 @@ def main(argv: list[str] | None = None) -> None:
             }
             if sb3 is not None:
                 row.update({f"sb3_{k}": v for k, v in sb3._asdict().items()})
+            try:
+                count = task_flops(task, algo)
+            except ValueError as err:
+                print(f"  compute ceiling: skipped, {err}")
+            else:
+                engines = {"sb3": ("SB3", sb3), "jax_1": ("JAX N=1", one), "jax_n": (f"JAX N={n}", many)}
+                engines = {k: v for k, v in engines.items() if v[1] is not None}
+                mm = matmul_rate(count.batch, *count.layer)
+                c = ceiling(count, mm, {k: rate for k, (_, rate) in engines.items()})
+                for line in ceiling_lines(count, c, {k: label for k, (label, _) in engines.items()}):
+                    print(line)
+                row["ceiling"] = c
             results.setdefault(env_name, {})[algo] = row
             print(f"  {load()}")
     for line in suite_time_lines(args.results):

@@ -1,0 +1,115 @@
+"""The FLOP counting of benchmarks/bench_suite.py's compute ceiling, on tiny configs counted by hand."""
+
+import importlib.util
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_suite.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    """The script as a module; the ``XLA_FLAGS``, ``sys.path`` and ``bench_jax`` it sets on import are put back."""
+    flags, path, had = os.environ.get("XLA_FLAGS"), list(sys.path), "bench_jax" in sys.modules
+    spec = importlib.util.spec_from_file_location("bench_suite_under_test", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        if flags is None:
+            os.environ.pop("XLA_FLAGS", None)
+        else:
+            os.environ["XLA_FLAGS"] = flags
+        sys.path[:] = path
+        if not had:
+            sys.modules.pop("bench_jax", None)
+
+
+# obs 3 -> hidden 4 -> 2 actions: [3,4] and [4,2], one row forward 2 * (3*4 + 4*2) = 40 FLOPs.
+# The value MLP, obs 3 -> 4 -> 1: 2 * (3*4 + 4*1) = 32 FLOPs.
+
+
+def test_dense_and_forward(bench):
+    assert bench.dense_flops(5, 3, 4) == 120
+    layers = bench.mlp_layers(3, (4,), 2)
+    assert layers == [(3, 4), (4, 2)]
+    assert bench.forward_flops(layers) == 40
+    assert bench.forward_flops(layers, rows=5) == 200
+    assert bench.mlp_layers(3, (), 2) == [(3, 2)]
+    with pytest.raises(ValueError):
+        bench.mlp_layers(0, (4,), 2)
+
+
+def test_dqn_counts(bench):
+    # per update 4 forwards of the batch (online forward + backward = 3, the target's 1): 4 * 5 * 40 = 800
+    c = bench.dqn_flops(3, 2, (4,), batch_size=5, train_freq=4, gradient_steps=2)
+    assert c.per_step == pytest.approx(2 / 4 * 800 + 40)  # + one forward to act
+    assert (c.forward, c.batch, c.layer) == (40, 5, (3, 4))
+    # gradient_steps -1: as many as train_freq, one update per env step
+    assert bench.dqn_flops(3, 2, (4,), 5, 4, -1).per_step == pytest.approx(800 + 40)
+    # 16 steps, 4 blocks, the first 2 before learning_starts=8: 4 updates over 16 steps
+    c = bench.dqn_flops(3, 2, (4,), 5, 4, 2, steps=16, learning_starts=8)
+    assert c.per_step == pytest.approx(4 * 800 / 16 + 40)
+    with pytest.raises(ValueError):
+        bench.dqn_flops(3, 2, (4,), 5, 4, 0)
+
+
+def test_ppo_counts(bench):
+    # (1 acting forward + 2 epochs x (forward + backward = 3)) x (policy 40 + value 32)
+    c = bench.ppo_flops(3, 2, (4,), n_epochs=2, batch_size=8)
+    assert c.per_step == pytest.approx(7 * 72)
+    assert (c.forward, c.batch, c.layer) == (72, 8, (3, 4))
+    assert bench.ppo_flops(3, 2, (8, 8), 1, 8).layer == (8, 8)
+
+
+def test_ceiling_figures(bench):
+    count = bench.FlopCount(per_step=1e7, forward=1, batch=2, layer=(3, 4), detail="")
+    c = bench.ceiling(count, bench.Rate(100.0, 50.0), {"sb3": bench.Rate(1000.0, 500.0), "jax_1": bench.Rate(4e3, 2e3)})
+    assert c["sb3_gflops_cpu"] == pytest.approx(10.0) and c["jax_1_gflops_wall"] == pytest.approx(20.0)
+    assert c["jax_1_fraction_cpu"] == pytest.approx(0.4)
+    assert c["max_per_seed_cpu"] == pytest.approx(10.0) and c["max_per_seed_wall"] == pytest.approx(10.0)
+    assert c["matmul_shape"] == [2, 3, 4]
+    assert "max_per_seed_cpu" not in bench.ceiling(count, bench.Rate(1.0, 1.0), {"jax_1": bench.Rate(1.0, 1.0)})
+
+
+def test_config_counts(bench):
+    dqn = pytest.importorskip("asrn.jax.dqn")
+    ppo = pytest.importorskip("asrn.jax.ppo")
+    cfg = dqn.DQNConfig(
+        steps=16,
+        learning_starts=8,
+        batch_size=5,
+        train_freq=4,
+        gradient_steps=2,
+        net_width=4,
+        net_depth=1,
+        curve_points=4,
+    )
+    assert bench.config_flops(cfg, "dqn", (3,), 2).per_step == pytest.approx(cfg.n_updates * 800 / 16 + 40)
+    cfg = ppo.PPOConfig(
+        steps=16, n_envs=2, n_steps=8, batch_size=8, n_epochs=2, net_width=4, net_depth=1, curve_points=4
+    )
+    assert bench.config_flops(cfg, "ppo", (3,), 2).per_step == pytest.approx(7 * 72)
+    # an image of rank 3 takes the convolution under torso="auto": not counted
+    with pytest.raises(ValueError, match="convolutional"):
+        bench.config_flops(cfg, "ppo", (10, 10, 4), 3)
+    with pytest.raises(ValueError, match="convolutional"):
+        bench.config_flops(dqn.DQNConfig(torso="conv"), "dqn", (10, 10, 4), 3)
+
+
+def test_cartpole_dqn(bench):
+    """The suite's CartPole DQN (batch 64, train_freq 256, 128 gradient steps, 2 x 256 ReLU): about 17.2 MFLOP/step."""
+    pytest.importorskip("asrn.jax.dqn")
+    from asrn.experiments.suite import engine
+    from asrn.experiments.suite.tasks import TASKS
+
+    cfg = engine.agent_config(TASKS["CartPole-v1"], "dqn")
+    c = bench.config_flops(cfg, "dqn", (4,), 2)
+    forward = 2 * (4 * 256 + 256 * 256 + 256 * 2)
+    assert c.forward == forward and c.layer == (256, 256) and c.batch == 64
+    assert c.per_step == pytest.approx(cfg.n_updates * 4 * 64 * forward / cfg.steps + forward)
+    assert 16.5e6 < c.per_step < 17.5e6
