@@ -57,7 +57,7 @@ def test_smoke_sizes_only_an_absent_seeds(tmp_path, monkeypatch, argv, seeds):
 
     seen = []
 
-    def stop(out, config, force):
+    def stop(out, config, force, *rest):
         seen.append(config)
         raise UsageError("stopped before anything ran")
 
@@ -65,6 +65,35 @@ def test_smoke_sizes_only_an_absent_seeds(tmp_path, monkeypatch, argv, seeds):
     out = tmp_path / "suite"
     assert main(["suite", "--tasks", "DeepBandit-asrn", "--out", str(out), *argv]) == 2
     assert [c.seeds for c in seen] == [seeds] and not out.exists()
+
+
+def test_a_chunk_larger_than_memory_is_refused_before_any_compile_or_folder(tmp_path, monkeypatch, capsys):
+    """--chunk 50000 compiled for a minute, then XLA failed to allocate it; refused before, with the
+    estimate (the scheme's calibration buffer counted) and the largest --chunk that fits."""
+    pytest.importorskip("gymnax")
+    import re
+
+    from asrn.experiments.suite import engine, run
+    from asrn.jax import runner
+
+    monkeypatch.setattr(runner, "available_memory", lambda: 4 * 2**30)
+    monkeypatch.setattr(engine, "Program", lambda *a, **k: pytest.fail("compiled"))
+    out = tmp_path / "suite"
+    argv = ["suite", "--tasks", "DeepBandit-asrn", "--algo", "dqn", "--seeds", "50000", "--chunk", "50000"]
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--chunk 50000 of DeepBandit-asrn under DQN: a batch of 50000 runs needs about" in err
+    fits = int(re.search(r"the largest that fits is --chunk (\d+)$", err).group(1))
+    config = run.SuiteConfig(tasks=("DeepBandit-asrn",), algos=("dqn",), seeds=50000, chunk=50000)
+    estimate = run.batch_bytes(config, config.task_rows[0], "dqn")
+    agent = engine.agent_config(config.task_rows[0], "dqn")
+    assert estimate(1) - run.FIXED_BYTES >= 16 * engine.calibration(agent)  # K updates and rewards, sorted
+    assert estimate(fits) <= 0.9 * 4 * 2**30 < estimate(fits + 1)
+    assert not out.exists()
+    assert main([*argv, "--workers", "2", "--out", str(out)]) == 2  # two programs at once on this machine
+    err = capsys.readouterr().err.strip()
+    assert "on 2 workers" in err and int(re.search(r"--chunk (\d+)$", err).group(1)) < fits
+    assert not out.exists()
 
 
 def test_a_foreign_file_at_a_chunk_path_is_refused_before_anything_runs(tmp_path, tiny, capsys):

@@ -124,7 +124,7 @@ def _main(args: argparse.Namespace) -> int:
     check_run_options(args.workers, args.backend, args.address)
     from asrn.experiments.suite.run import check
 
-    check(args.out, config, args.force)  # every refusal before DIR is created
+    check(args.out, config, args.force, args.workers if args.backend == "local" else 1)  # every refusal before DIR
     # The suite's own outputs (runs.csv, the summary, the figures) are made from its chunks alone: a
     # rerun rewrites them, as it resumes the chunks; a file asrn did not write there is refused.
     outdir = OutputDir(args.out, force=True)

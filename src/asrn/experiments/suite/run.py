@@ -33,7 +33,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,6 +62,9 @@ CODE_MODULES = (
     "asrn.experiments.suite.engine",
 )
 """The sources that decide a run's numbers: their digest is checked when a suite resumes."""
+FIXED_BYTES = 256 * 2**20
+"""Memory of a process running a compiled program before its runs allocate (jax, XLA's runtime and
+the compiled code): added to the agent's own estimate (:func:`batch_bytes`)."""
 
 
 @dataclass(frozen=True)
@@ -354,13 +357,49 @@ def stores(out: str | os.PathLike[str], config: SuiteConfig) -> dict[tuple[str, 
     }
 
 
-def check(out: str | os.PathLike[str], config: SuiteConfig, force: bool) -> None:
+def batch_bytes(config: SuiteConfig, task: table.Task, algo: str, workers: int = 1) -> Callable[[int], float]:
+    """The memory (bytes) ``workers`` programs of ``n`` runs of ``task`` under ``algo`` need at once,
+    as a function of ``n``: per program :data:`FIXED_BYTES` and the agent's own estimate
+    (``estimate_bytes``, the scheme's calibration buffer of ``K`` per run counted)."""
+    import jax
+
+    from asrn.experiments.suite import engine
+
+    agent = engine.agent_config(task, algo, config.smoke, config.curve_points)
+    env, params = engine.build_env(task, wrapped=True)
+    obs_shape = tuple(int(d) for d in env.observation_space(params).shape)
+    n_actions = int(env.action_space(params).n)
+    module = engine.agent_module(algo)
+    # The agents' estimate is linear in the runs: one run's, computed once, its network initialised
+    # abstractly (jax.eval_shape traces it and compiles nothing: the sizes are all it reads).
+    got: list[int] = []
+    calibration = engine.calibration(agent)
+    jax.eval_shape(lambda: got.append(module.estimate_bytes(agent, obs_shape, n_actions, 1, calibration=calibration)))
+    per_run = float(got[0])
+    return lambda n: workers * (FIXED_BYTES + n * per_run)
+
+
+def check_memory(config: SuiteConfig, workers: int = 1) -> None:
+    """Refuse, before any program is compiled, a ``--chunk`` whose programs (one per worker on this
+    machine) need more memory than is available, with the estimate and the largest ``--chunk`` that fits."""
+    from asrn.jax.runner import check_batch
+
+    for task, algo, _ in plan(config):
+        what = f"--chunk {config.chunk} of {task.id} under {algo.upper()}"
+        if workers > 1:
+            what += f" on {workers} workers"
+        check_batch(batch_bytes(config, task, algo, workers), config.chunk, what)
+
+
+def check(out: str | os.PathLike[str], config: SuiteConfig, force: bool, workers: int = 1) -> None:
     """Every refusal a suite into ``out`` can meet, made reading only (before ``out`` is created):
-    a study of other settings or code, a file asrn did not write at a chunk's path."""
+    a batch larger than memory holds (``workers`` programs at once on this machine), a study of
+    other settings or code, a file asrn did not write at a chunk's path."""
     from asrn.experiments.suite.write import OUTPUTS
     from asrn.jax.runner import check_outputs
 
     check_outputs(out, OUTPUTS, replace=True)
+    check_memory(config, workers)
     for (task, algo), store in stores(out, config).items():
         store.check(force)
         names = [c.name for _, a, phases in plan(config) if a == algo for p in phases for c in p if c.task == task]
@@ -383,7 +422,8 @@ def run_suite(
 
     os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
     jobs = plan(config)
-    check(outdir.path, config, force)  # every refusal before anything is prepared or computed
+    local_workers = workers if backend == "local" else 1  # Ray's workers may run on other machines
+    check(outdir.path, config, force, local_workers)  # every refusal before anything is prepared or computed
     by_job = stores(outdir, config)
     for task, algo, phases in jobs:
         store = by_job[(task.id, algo)]
@@ -492,8 +532,10 @@ __all__ = [
     "Chunk",
     "SuiteConfig",
     "SuiteResult",
+    "batch_bytes",
     "chunk_noise",
     "check",
+    "check_memory",
     "code_files",
     "folder",
     "stores",
