@@ -54,7 +54,7 @@ def forest(summary: dict[str, Any], algo: str) -> Any:
     ax.set_yticks(range(len(tasks)), [t["task"] for t in tasks], fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("paired difference of final return / (R_ref - R_random)  [95% bootstrap]")
-    ax.set_title(f"{algo.upper()}: ASRN against no noise and against uniform noise of the same RMS")
+    ax.set_title(f"{algo.upper()}: ASRN against no noise and against uniform noise of the same RMS", fontsize=10)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     return fig
