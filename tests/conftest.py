@@ -5,6 +5,10 @@ subfolders (tests/sweep/, tests/experiments/, ...), so tests/ goes on sys.path. 
 test modules by basename (rootdir-relative "prepend" mode, no packages), so two test files with
 the same basename in different folders would clash: that is refused here with a message naming
 both, instead of pytest's "import file mismatch" later on.
+
+Every test runs with matplotlib's settings as it found them: a library a test imports may set a
+style at import time (bsuite's analyses set a ggplot-like one, with a figure size twice the
+default), which would otherwise change every figure drawn by the tests that follow.
 """
 
 import sys
@@ -30,3 +34,11 @@ def pytest_configure(config: pytest.Config) -> None:
     if clashes:
         lines = [f"{name}: {', '.join(str(p) for p in paths)}" for name, paths in clashes.items()]
         raise pytest.UsageError("test file basenames must be unique under tests/: " + "; ".join(lines))
+
+
+@pytest.fixture(autouse=True)
+def _matplotlib_settings_restored():
+    import matplotlib
+
+    with matplotlib.rc_context():
+        yield

@@ -53,26 +53,12 @@ def register(subparsers) -> None:
             "manipulative-consultant experiment (needs asrn[deep])"
         ),
     )
-    p.add_argument(
-        "--out", default=None, metavar="DIR", help="output folder (default: results; results-smoke with --smoke)"
-    )
+    p.add_argument("--out", metavar="DIR", help="output folder (default: results; results-smoke with --smoke)")
     p.add_argument("--preset", default="reference", help="reference (default: the published images) or paper")
-    p.add_argument(
-        "--agents",
-        default=None,
-        metavar="N",
-        help="agents of figs 1-3 and per fig-5 cell (default: the paper's, 10 to 100)",
-    )
+    p.add_argument("--agents", metavar="N", help="agents of figs 1-3 and per fig-5 cell (default: the paper's)")
     p.add_argument("--seed", default="0", metavar="S", help="root seed, an integer in [0, 2**63) (default 0)")
-    p.add_argument(
-        "--pulls", default=None, metavar="T", help="pulls per agent in every figure (default: each figure's own)"
-    )
-    p.add_argument(
-        "--grid",
-        default=None,
-        metavar="G",
-        help="a G x G fig-5 grid over the same ranges (default: the paper's 50 x 50)",
-    )
+    p.add_argument("--pulls", metavar="T", help="pulls per agent in every figure (default: each figure's own)")
+    p.add_argument("--grid", metavar="G", help="a G x G fig-5 grid over the same ranges (default: the paper's 50 x 50)")
     p.add_argument(
         "--smoke",
         action="store_true",

@@ -164,9 +164,14 @@ JAX_DEFAULTS: dict[str, dict[str, Any]] = {
 """The defaults of :class:`asrn.jax.dqn.DQNConfig` and :class:`asrn.jax.ppo.PPOConfig` for every
 field that decides training here (a test compares them with the dataclasses)."""
 
-JAX_ONLY = {"dqn": ("steps", "curve_points", "noise_timing"), "ppo": ("steps", "curve_points")}
+JAX_ONLY = {
+    "dqn": ("steps", "curve_points", "noise_timing", "loss", "marked_action"),
+    "ppo": ("steps", "curve_points"),
+}
 """Fields of the JAX configs with no SB3 counterpart: the budget (passed to ``learn``), the logs'
-resolution, and when ASRN draws its noise (no ASRN here)."""
+resolution, when ASRN draws its noise and the action a marked-only condition noises (no ASRN
+here), and DQN's TD loss (SB3's DQN has only the Huber loss, the JAX default; the suite's tasks
+keep it)."""
 
 SMOKE = {
     "dqn": dict(steps=600, learning_starts=100, buffer_size=1000, batch_size=16, net_width=16, net_depth=1),
@@ -203,6 +208,8 @@ def settings(task_id: str, algo: str, smoke: bool = False) -> dict[str, Any]:
     if algo not in JAX_DEFAULTS:
         raise UsageError(f"--algo {algo!r}: the cross-check runs {', '.join(JAX_DEFAULTS)}")
     hyper = dict(task.hyper[algo])
+    if hyper.get("loss", "huber") != "huber":
+        raise ValueError(f"task {task_id} ({algo}): loss {hyper['loss']!r}; SB3's DQN has only the Huber loss")
     unknown = sorted(set(hyper) - set(JAX_DEFAULTS[algo]) - set(JAX_ONLY[algo]))
     if unknown:
         raise ValueError(f"task {task_id} ({algo}): no SB3 argument for {', '.join(unknown)}")
