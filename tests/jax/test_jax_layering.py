@@ -91,3 +91,12 @@ def test_importing_every_module_of_the_engine_loads_no_experiment():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("blocked", ["flax", "optax", "gymnax"])
+def test_without_a_module_of_the_extra_the_engine_names_it_in_one_line(blocked):
+    code = f"import sys; sys.modules[{blocked!r}] = None\nimport asrn.jax"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode != 0
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("ModuleNotFoundError: asrn.jax needs " + blocked) and "pip install 'asrn[jax]'" in last

@@ -24,9 +24,31 @@ Needs the ``jax`` extra (``pip install 'asrn[jax]'``); ``import asrn`` never imp
 
 from __future__ import annotations
 
-try:
-    import jax  # noqa: F401
-except ModuleNotFoundError as err:  # pragma: no cover - only without the extra
+import importlib.util as _util
+import sys as _sys
+
+EXTRA = ("jax", "flax", "optax", "gymnax")
+"""The modules of the ``jax`` extra: the engine refuses to import without any of them, naming it."""
+
+
+def _missing(names: tuple[str, ...]) -> list[str]:
+    out = []
+    for name in names:
+        if name in _sys.modules and _sys.modules[name] is None:  # blocked, as an import of it would be
+            out.append(name)
+            continue
+        try:
+            found = _util.find_spec(name) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            out.append(name)
+    return out
+
+
+_absent = _missing(EXTRA)
+if _absent:
     raise ModuleNotFoundError(
-        "asrn.jax needs the jax extra: pip install 'asrn[jax]' (jax, flax, optax, gymnax)"
-    ) from err
+        f"asrn.jax needs {', '.join(_absent)} (the jax extra): pip install 'asrn[jax]' (jax, flax, optax, gymnax)",
+        name=_absent[0],
+    )
