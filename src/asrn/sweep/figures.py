@@ -6,14 +6,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from asrn._io import OutputDir
-
-if TYPE_CHECKING:
-    from asrn.sweep.report import MetricSummary
 
 
 def _axis_scale(*arrays: np.ndarray) -> tuple[float, str]:
@@ -46,7 +43,10 @@ def _axis_labels(values: list[Any]) -> tuple[list[float], list[str], bool]:
     return list(range(len(values))), [_plot_text(v) for v in values], False
 
 
-def plot_line(summary: MetricSummary, key: str, path: Path, owner: OutputDir | None = None) -> Path:
+def plot_line(summary: Any, key: str, path: Path, owner: OutputDir | None = None) -> Path:
+    """One metric of a one-parameter grid against the parameter ``key``: a line with its 95% band
+    for a numeric parameter, points with interval bars for a categorical one. ``summary``: a
+    :class:`asrn.sweep.report.MetricSummary`. Written to ``path`` (through ``owner`` if given)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -80,7 +80,10 @@ def plot_line(summary: MetricSummary, key: str, path: Path, owner: OutputDir | N
     return _save(fig, path, owner)
 
 
-def plot_heatmap(summary: MetricSummary, keys: list[str], path: Path, owner: OutputDir | None = None) -> Path:
+def plot_heatmap(summary: Any, keys: list[str], path: Path, owner: OutputDir | None = None) -> Path:
+    """The point estimates of one metric over a two-parameter grid (``keys``: rows, columns) as a
+    heat map, the values written in the cells of a grid of up to 64. ``summary``: a
+    :class:`asrn.sweep.report.MetricSummary`. Written to ``path`` (through ``owner`` if given)."""
     import matplotlib
 
     matplotlib.use("Agg")
