@@ -48,9 +48,20 @@ def _start_driver(tmp_path: Path, *extra: str, count: int = 4) -> subprocess.Pop
     spec = tmp_path / "slow.toml"
     spec.write_text(SLOW_PROBE.format(count=count))
     cmd = [sys.executable, "-m", "asrn", "sweep", str(spec), "--out", str(tmp_path / "out"), "--no-progress", *extra]
-    return subprocess.Popen(
-        cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ}
-    )
+    # The driver stands for a command started at a terminal, where Ctrl-C is not ignored. A test
+    # process started in the background by a non-interactive shell ignores SIGINT, and an ignored
+    # signal stays ignored across exec: the driver would ignore its Ctrl-C. So it starts with
+    # SIGINT's default disposition (Python then installs its own handler), whatever ours is.
+    ours = signal.getsignal(signal.SIGINT)
+    if ours is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+    try:
+        return subprocess.Popen(
+            cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ}
+        )
+    finally:
+        if ours is signal.SIG_IGN:
+            signal.signal(signal.SIGINT, ours)
 
 
 def _cpu_ticks(sid: int) -> dict[int, int]:
