@@ -120,13 +120,19 @@ def jax_rate(env_name: str, steps: int, n: int, repeats: int) -> tuple[Rate, flo
     import jax
 
     compiled, args, compile_s = jax_program(env_name, steps, n)
+    cpu_best, wall_best = best_times(jax, compiled, args, repeats)
+    return Rate(n * steps / cpu_best, n * steps / wall_best), compile_s
+
+
+def best_times(jax, compiled, args, repeats: int) -> tuple[float, float]:
+    """The least CPU and wall seconds of ``repeats`` calls of a compiled program (after its compile)."""
     cpu_best = wall_best = np.inf
     for _ in range(repeats):
         cpu, wall = time.process_time(), time.perf_counter()
         jax.block_until_ready(compiled(*args))
         cpu_best = min(cpu_best, time.process_time() - cpu)
         wall_best = min(wall_best, time.perf_counter() - wall)
-    return Rate(n * steps / cpu_best, n * steps / wall_best), compile_s
+    return cpu_best, wall_best
 
 
 def memory_child(n: int, steps: int) -> dict[str, float]:

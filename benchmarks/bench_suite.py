@@ -78,7 +78,7 @@ from typing import Any, NamedTuple  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bench_jax import Rate, load  # noqa: E402  # sets XLA_FLAGS (one XLA thread); nothing above imports jax
+from bench_jax import Rate, best_times, load  # noqa: E402  # sets XLA_FLAGS (one XLA thread); nothing above imports jax
 
 ENVS = ("CartPole-v1", "Catch-bsuite")
 ALGOS = ("dqn", "ppo")
@@ -241,12 +241,7 @@ def jax_rate(task: Any, algo: str, n: int, repeats: int) -> tuple[Rate, Rate]:
 
     steps = int(jax_config(task, algo).steps)
     compiled, args, compile_s = jax_program(task, algo, n)
-    cpu_best = wall_best = np.inf
-    for _ in range(repeats):
-        cpu, wall = time.process_time(), time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        cpu_best = min(cpu_best, time.process_time() - cpu)
-        wall_best = min(wall_best, time.perf_counter() - wall)
+    cpu_best, wall_best = best_times(jax, compiled, args, repeats)
     return Rate(n * steps / cpu_best, n * steps / wall_best), compile_s
 
 
