@@ -56,6 +56,13 @@ is not counted: its ceiling is skipped with the reason printed.
     python benchmarks/bench_suite.py --steps 20000             # shorter (the same steps for every engine)
     python benchmarks/bench_suite.py --steps 2000 --seeds 4    # a quick look (its numbers mean little)
     python benchmarks/bench_suite.py --results DIR             # the suite's time so far from another folder
+    python benchmarks/bench_suite.py --cost minatar classic --steps 10000   # what those tasks will cost
+
+``--cost TASK ...`` (task ids or groups of the table) prints instead, per task and algorithm, the JAX
+engine's env-steps/s of CPU time for one chunk's seeds (``--seeds``, default 10 there: the suite's
+chunk) at ``--steps``, and the CPU hours the task's row costs at the table's budget for the seeds
+the suite runs it at (30; MinAtar 10) under its three conditions: ``seeds x 3 x budget / rate``,
+compiles and evaluation left out. No SB3 run.
 """
 
 from __future__ import annotations
@@ -466,6 +473,44 @@ def ceiling_lines(count: FlopCount, c: dict[str, Any], labels: dict[str, str]) -
 # --------------------------------------------------------------------------------------------
 
 
+def cost_seeds(task: Any) -> int:
+    """The seeds per condition the suite runs ``task`` at: 10 for MinAtar, 30 for the rest."""
+    return 10 if task.group == "minatar" else 30
+
+
+def cost_lines(task_ids: list[str], algos: list[str], steps: int, n: int, repeats: int) -> list[dict[str, Any]]:
+    """Measure and print the projected CPU cost of each task and algorithm (``--cost``)."""
+    from asrn.experiments.suite.tasks import TASKS
+
+    out = []
+    for task_id in task_ids:
+        full = TASKS[task_id]
+        for algo in algos:
+            budget = int(full.budget[algo])
+            task = task_at(task_id, algo, min(steps, budget))
+            rate, compile_s = jax_rate(task, algo, n, repeats)
+            seeds = cost_seeds(full)
+            hours = seeds * 3 * budget / rate.cpu / 3600
+            out.append(
+                {
+                    "task": task_id,
+                    "algo": algo,
+                    "rate_cpu": rate.cpu,
+                    "budget": budget,
+                    "seeds": seeds,
+                    "hours": hours,
+                    "compile_cpu_s": compile_s.cpu,
+                }
+            )
+            print(
+                f"  {task_id} {algo.upper()}: {rate.cpu:8.0f} env-steps/s CPU at N={n} ({rate.wall:.0f} wall), "
+                f"compile {compile_s.cpu:.1f} s CPU; {budget} steps x {seeds} seeds x 3 conditions: {hours:.2f} CPU h"
+            )
+    total = sum(r["hours"] for r in out)
+    print(f"cost: {total:.1f} CPU h for {len(task_ids)} task{'s' * (len(task_ids) != 1)} x {', '.join(algos)}")
+    return out
+
+
 def suite_time(results: str) -> dict[str, dict[str, float]]:
     """Per algorithm, from the chunk records ``results/runs/<task>/<algo>/chunks/*.json``: the
     chunks, the runs (their seeds, every condition's), the tasks, the sum of the chunks'
@@ -520,13 +565,38 @@ def main(argv: list[str] | None = None) -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, help="env steps of every run, shorter than the table's budgets")
-    parser.add_argument("--seeds", type=int, default=64, help="seeds of the many-seed program (default: 64)")
+    parser.add_argument(
+        "--seeds", type=int, help="seeds of the many-seed program (default: 64; --cost: 10, the suite's chunk)"
+    )
     parser.add_argument("--repeats", type=int, default=1, help="timed calls per JAX program, the best kept")
     parser.add_argument("--algo", nargs="+", choices=ALGOS, default=list(ALGOS), help="algorithms (default: both)")
     parser.add_argument("--env", nargs="+", choices=ENVS, default=list(ENVS), help="environments (default: both)")
     parser.add_argument("--results", default="docs/results/suite", help="the suite's results folder")
     parser.add_argument("--json", help="also write the figures to this JSON file")
+    parser.add_argument(
+        "--cost", nargs="+", metavar="TASK", help="task ids or groups: their projected CPU hours instead (no SB3 run)"
+    )
     args = parser.parse_args(argv)
+    if args.cost:
+        from asrn.experiments.suite.tasks import select
+
+        try:
+            ids = [t.id for t in select(args.cost)]
+        except ValueError as err:
+            parser.error(str(err))
+        steps = 10_000 if args.steps is None else args.steps
+        n = 10 if args.seeds is None else args.seeds
+        if steps < 1 or n < 1 or args.repeats < 1:
+            parser.error("--steps, --seeds and --repeats must be at least 1")
+        print(f"bench_suite --cost: {steps} env steps per run, N={n}, {load()}")
+        rows = cost_lines(ids, list(dict.fromkeys(args.algo)), steps, n, args.repeats)
+        print(f"end: {load()}")
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump({"steps": steps, "seeds": n, "cost": rows, "load_end": os.getloadavg()}, fh, indent=2)
+        return
+    if args.seeds is None:
+        args.seeds = 64
     envs, algos = list(dict.fromkeys(args.env)), list(dict.fromkeys(args.algo))
     shortest = min(int(TASKS[e].budget[a]) for e in envs for a in algos)
     if args.steps is not None and not 1 <= args.steps <= shortest:

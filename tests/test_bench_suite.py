@@ -113,3 +113,28 @@ def test_cartpole_dqn(bench):
     assert c.forward == forward and c.layer == (256, 256) and c.batch == 64
     assert c.per_step == pytest.approx(cfg.n_updates * 4 * 64 * forward / cfg.steps + forward)
     assert 16.5e6 < c.per_step < 17.5e6
+
+
+def test_cost_projects_the_table_budget_at_the_suite_seeds(bench, monkeypatch, capsys):
+    """``--cost``: seeds x 3 conditions x the table's budget over the measured rate; MinAtar at 10 seeds."""
+    seen = []
+
+    def fake_rate(task, algo, n, repeats):
+        seen.append((task.id, algo, int(task.budget[algo]), n))
+        return bench.Rate(1000.0, 800.0), bench.Rate(5.0, 4.0)
+
+    monkeypatch.setattr(bench, "jax_rate", fake_rate)
+    rows = bench.cost_lines(["CartPole-v1", "Breakout-MinAtar"], ["ppo"], 2000, 10, 1)
+    assert seen == [("CartPole-v1", "ppo", 2000, 10), ("Breakout-MinAtar", "ppo", 2000, 10)]
+    cartpole, breakout = rows
+    assert cartpole["seeds"] == 30 and breakout["seeds"] == 10
+    assert cartpole["hours"] == pytest.approx(30 * 3 * 100_000 / 1000 / 3600)
+    assert breakout["hours"] == pytest.approx(10 * 3 * 500_000 / 1000 / 3600)
+    out = capsys.readouterr().out
+    assert f"cost: {cartpole['hours'] + breakout['hours']:.1f} CPU h for 2 tasks x ppo" in out
+
+
+def test_cost_refuses_an_unknown_task(bench, capsys):
+    with pytest.raises(SystemExit):
+        bench.main(["--cost", "NoSuchTask-v0"])
+    assert "unknown task 'NoSuchTask-v0'" in capsys.readouterr().err
