@@ -146,9 +146,32 @@ def test_verdicts_follow_the_paired_intervals():
     assert per["UmbrellaChain-bsuite"]["verdict"] == "unresolved"
     assert per["UmbrellaChain-bsuite"]["detectable"] > 0
     agg = report.aggregate(rows)["dqn"]
-    assert agg["verdicts"]["asrn - none"] == {"helps": 1, "hurts": 1, "unresolved": 1}
+    assert agg["verdicts"]["asrn - none"] == {"helps": 1, "hurts": 1, "unresolved": 1, "no difference": 0}
     # Per task: 1 (every seed better), 0 (every seed worse), 0.5 (half and half): the mean is 0.5.
     assert agg["p_improvement"]["asrn > none"]["value"] == pytest.approx(0.5)
+
+
+def test_equal_pairs_are_no_difference_and_no_noise_is_flagged():
+    """Every seed's pair equal: "no difference", not "unresolved"; flagged when no noise was added."""
+    rows = _rows({"Catch-bsuite": [0.0] * 10, "DeepSea-bsuite-10": [0.0] * 10})
+    for r in rows:
+        if r["task"] == "Catch-bsuite" and r["variant"] == "asrn":
+            r["asrn_noise_rms"] = 0.0  # ASRN measured no noise: the plain learner's runs
+        if r["task"] == "DeepSea-bsuite-10" and r["variant"] == "asrn":
+            r["asrn_noise_rms"] = 0.5  # noise added, the scores equal all the same (a ceiling)
+    per = {t["task"]: t["comparisons"] for t in report.task_summary(rows)}
+    assert per["Catch-bsuite"]["asrn - none"]["verdict"] == "no difference"
+    assert per["Catch-bsuite"]["asrn - none"]["no_noise"] is True
+    assert per["Catch-bsuite"]["asrn - uniform-matched"]["no_noise"] is True  # the rows' sigma is 0
+    assert per["DeepSea-bsuite-10"]["asrn - none"]["verdict"] == "no difference"
+    assert per["DeepSea-bsuite-10"]["asrn - none"]["no_noise"] is False
+    agg = report.aggregate(rows)["dqn"]
+    assert agg["verdicts"]["asrn - none"] == {"helps": 0, "hurts": 0, "unresolved": 0, "no difference": 2}
+    text_rows = [report._verdict_text(per[t]["asrn - none"]) for t in ("Catch-bsuite", "DeepSea-bsuite-10")]
+    assert text_rows == [
+        "no difference: no noise added, the same runs",
+        "no difference: every seed scores the same",
+    ]
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,11 @@
 
 Per (task, algorithm): each condition's IQM of final returns with a bootstrap 95% interval over
 seeds; the paired differences ``asrn - none`` and ``asrn - uniform-matched`` (mean over seeds of the
-per-seed difference, percentile bootstrap over seeds), and a verdict: *helps* / *hurts* where the
-interval excludes 0, otherwise *unresolved*, with the smallest difference the seeds could have
-detected (two-sided 5%, power 80%, from the spread of the paired differences).
+per-seed difference, percentile bootstrap over seeds), and a verdict: *no difference* where every
+seed's pair scores the same (flagged ``no_noise`` where the conditions added no noise at all, e.g.
+ASRN on constant rewards: the same runs), else *helps* / *hurts* where the interval excludes 0,
+otherwise *unresolved*, with the smallest difference the seeds could have detected (two-sided 5%,
+power 80%, from the spread of the paired differences).
 
 Across tasks (Agarwal et al. 2021), per algorithm, over the tasks with a reference return: the IQM
 of normalised scores of every run, with a task-stratified bootstrap interval; the probability of
@@ -27,6 +29,8 @@ from asrn import stats
 from asrn.experiments.suite import tasks as table
 
 COMPARISONS = (("asrn", "none"), ("asrn", "uniform-matched"))
+VERDICTS = ("helps", "hurts", "unresolved", "no difference")
+"""A paired comparison's verdicts, in the order the summary counts them."""
 TAUS = np.linspace(-0.25, 1.25, 61)
 N_RESAMPLES = 2000
 COLUMNS = (
@@ -67,6 +71,20 @@ def _paired(rows_x: list[dict[str, Any]], rows_y: list[dict[str, Any]], key: str
     return np.array([x[s] for s in seeds]), np.array([y[s] for s in seeds])
 
 
+def _no_noise(rows: Sequence[dict[str, Any]]) -> bool:
+    """Whether a condition's runs added no reward noise at all (ASRN's measured RMS, or the
+    uniform condition's sigma, 0 on every seed): its runs are the plain learner's."""
+    for r in rows:
+        rms = float(r.get("asrn_noise_rms", math.nan))
+        if r["variant"] == "none":
+            continue
+        if r["variant"] == "asrn" and not (math.isfinite(rms) and rms == 0.0):
+            return False
+        if r["variant"] != "asrn" and float(r.get("sigma", math.nan)) != 0.0:
+            return False
+    return True
+
+
 def task_summary(rows: Sequence[dict[str, Any]], seed: int = 0) -> list[dict[str, Any]]:
     """Per (task, algo): the conditions' IQMs and the paired comparisons with their verdicts."""
     out = []
@@ -100,7 +118,10 @@ def task_summary(rows: Sequence[dict[str, Any]], seed: int = 0) -> list[dict[str
             diff = stats.bootstrap_ci(d, np.mean, n_resamples=N_RESAMPLES, seed=seed)
             sd = float(d.std(ddof=1))
             detect = stats.detectable_difference(sd, x.size) / math.sqrt(2) if sd > 0 else 0.0
-            verdict = "helps" if diff.low > 0 else "hurts" if diff.high < 0 else "unresolved"
+            if not np.any(d):
+                verdict = "no difference"
+            else:
+                verdict = "helps" if diff.low > 0 else "hurts" if diff.high < 0 else "unresolved"
             entry["comparisons"][f"{a} - {b}"] = {
                 "pairs": int(x.size),
                 "difference": _est(diff),
@@ -109,6 +130,7 @@ def task_summary(rows: Sequence[dict[str, Any]], seed: int = 0) -> list[dict[str
                 ),
                 "verdict": verdict,
                 "detectable": detect,
+                "no_noise": _no_noise(by_variant[(a,)]) and (b == "none" or _no_noise(by_variant[(b,)])),
             }
         out.append(entry)
     return out
@@ -165,7 +187,7 @@ def aggregate(rows: Sequence[dict[str, Any]], seed: int = 0) -> dict[str, Any]:
                 stats.aggregate_probability_of_improvement(x, y, n_resamples=N_RESAMPLES, seed=seed)
             )
         for comp in (f"{a} - {b}" for a, b in COMPARISONS):
-            counts = {"helps": 0, "hurts": 0, "unresolved": 0}
+            counts = dict.fromkeys(VERDICTS, 0)
             for t in per_task:
                 if t["algo"] == algo and comp in t["comparisons"]:
                     counts[t["comparisons"][comp]["verdict"]] += 1
@@ -225,8 +247,9 @@ def summarise(
             "train_return": "mean return of the training episodes, averaged over the run's stretches "
             "(the learning-curve area)",
             "normalized": "(R - R_random) / (R_ref - R_random)",
-            "verdict": "helps / hurts: the 95% bootstrap interval of the mean paired difference excludes 0; "
-            "otherwise unresolved",
+            "verdict": "no difference: every seed's pair scores the same (no_noise: the conditions added no "
+            "noise, the same runs); helps / hurts: the 95% bootstrap interval of the mean paired difference "
+            "excludes 0; otherwise unresolved",
             "detectable": "the smallest mean paired difference the seeds detect with 80% power at 5% "
             "(normal approximation)",
         },
@@ -237,6 +260,14 @@ def _fmt(e: dict[str, Any] | None, digits: int = 2) -> str:
     if not e or e.get("value") is None:
         return "n/a"
     return f"{e['value']:.{digits}f} [{e['low']:.{digits}f}, {e['high']:.{digits}f}]"
+
+
+def _verdict_text(e: dict[str, Any]) -> str:
+    if e["verdict"] == "no difference":
+        return "no difference: " + (
+            "no noise added, the same runs" if e.get("no_noise") else "every seed scores the same"
+        )
+    return f"{e['verdict']} (detectable {e['detectable']:.2g})"
 
 
 def summary_markdown(summary: dict[str, Any]) -> str:
@@ -251,16 +282,17 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     lines += ["", "## Across tasks (normalised scores; tasks with a reference return)", ""]
     lines.append(
         "| algo | IQM none | IQM asrn | IQM uniform-matched | P(asrn > none) | P(asrn > uniform-matched) "
-        "| asrn vs none: helps / hurts / unresolved |"
+        "| tasks: asrn vs none helps / hurts / unresolved / no difference | asrn vs uniform-matched |"
     )
-    lines.append("|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|")
     for algo, a in summary["aggregate"].items():
-        v = a["verdicts"].get("asrn - none", {})
+        counts = [a["verdicts"].get(comp, {}) for comp in ("asrn - none", "asrn - uniform-matched")]
         lines.append(
             f"| {algo} | {_fmt(a['iqm'].get('none'))} | {_fmt(a['iqm'].get('asrn'))} | "
             f"{_fmt(a['iqm'].get('uniform-matched'))} | {_fmt(a['p_improvement'].get('asrn > none'))} | "
             f"{_fmt(a['p_improvement'].get('asrn > uniform-matched'))} | "
-            f"{v.get('helps', 0)} / {v.get('hurts', 0)} / {v.get('unresolved', 0)} |"
+            + " | ".join(" / ".join(str(v.get(k, 0)) for k in VERDICTS) for v in counts)
+            + " |"
         )
     lines += ["", "## Per task (final return IQM; paired mean differences)", ""]
     lines.append(
@@ -275,7 +307,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
             e = d.get(comp)
             row += [
                 _fmt(e["difference"]) if e else "n/a",
-                f"{e['verdict']} (detectable {e['detectable']:.2g})" if e else "",
+                _verdict_text(e) if e else "",
             ]
         lines.append("| " + " | ".join(row) + " |")
     if summary["validation"]:
