@@ -181,11 +181,41 @@ def test_the_drive_table_and_the_readme_drive_line(variant):
         assert f"P(asrn > none) = {est(poi, 2)}" in page("README")
 
 
+# -- the suite ------------------------------------------------------------------------------------
+
+
+def test_the_suite_page_holds_the_committed_suite_tables():
+    """Every table row of the committed ``suite/summary.md`` (aggregate, per task, validation) is in
+    the suite page as the report wrote it."""
+    rows = [line for line in (RESULTS / "suite" / "summary.md").read_text(encoding="utf-8").splitlines()]
+    rows = [" ".join(line.split()) for line in rows if line.startswith("| ") and not line.startswith("|---")]
+    assert len(rows) > 5
+    missing = [r for r in rows if r not in page("suite")]
+    assert not missing, missing[:3]
+
+
+def test_the_readme_suite_table():
+    """The README's suite table: per algorithm, the aggregate IQMs, the probabilities of improvement
+    and the verdict counts of the committed suite."""
+    agg = summary("suite")["aggregate"]
+    for algo, a in agg.items():
+        counts = [
+            " / ".join(str(a["verdicts"][c][k]) for k in ("helps", "hurts", "unresolved", "no difference"))
+            for c in ("asrn - none", "asrn - uniform-matched")
+        ]
+        row = (
+            f"| {algo.upper()} | {len(a['tasks'])} | {est(a['iqm']['none'], 2)} | {est(a['iqm']['asrn'], 2)} | "
+            f"{est(a['iqm']['uniform-matched'], 2)} | {est(a['p_improvement']['asrn > none'], 2)} | "
+            f"{est(a['p_improvement']['asrn > uniform-matched'], 2)} | {counts[0]} | {counts[1]} |"
+        )
+        assert row in page("README"), row
+
+
 def test_every_quoted_folder_is_committed():
     folders = {f for f, _ in CONSULTANT} | {"drive-10seeds", "studies/rebooted/t1e5"}
-    folders |= {f"studies/{s}" for s in ("many-boring", "long-games", "changing", "rebooted")}
+    folders |= {f"studies/{s}" for s in ("many-boring", "long-games", "changing", "rebooted")} | {"suite"}
     assert all((RESULTS / f / "summary.json").is_file() for f in folders)
-    assert not any(summary(f).get("smoke") for f in folders)  # quoted numbers come from full runs
+    assert not any(summary(f).get("smoke") or summary(f).get("meta", {}).get("smoke") for f in folders)  # full runs
 
 
 # -- the paper's own sample sizes (not committed: rerun here, a few seconds) ----------------------

@@ -16,7 +16,8 @@ Sources of the settings (facts taken from their published configuration files):
 - ``zoo``: RL Baselines3 Zoo's tuned hyper-parameters (``hyperparams/dqn.yml``, ``ppo.yml``),
   and its benchmark table for the published returns;
 - ``blines``: gymnax-blines' PPO configurations (``agents/<env>/ppo.yaml``), for bsuite, the
-  misc tasks and MinAtar; their ``num_train_steps`` is the budget of both algorithms there;
+  misc tasks and MinAtar; their ``num_train_steps`` is the budget of both algorithms there; their
+  network is an MLP, on the flattened image where the observation is one (FourRooms, MinAtar);
 - ``purejaxrl-dqn``: PureJaxRL's DQN configuration (``purejaxrl/dqn.py``; its one published DQN
   setting), for DQN where the zoo has none; ``learning_starts`` is capped at a tenth of a small
   budget;
@@ -317,7 +318,9 @@ def _misc() -> list[Task]:
         group="misc",
         env="FourRooms-misc",
         budget={"dqn": 200_000, "ppo": 200_000},
-        hyper={"dqn": _purejaxrl_dqn(200_000), "ppo": _blines_ppo(16, 1.0)},
+        # gymnax-blines' network for this visual observation is an MLP on the flattened image
+        # (``flatten_3d``); PureJaxRL's DQN is an MLP too: not the convolution "auto" would pick.
+        hyper={"dqn": {**_purejaxrl_dqn(200_000), "torso": "mlp"}, "ppo": {**_blines_ppo(16, 1.0), "torso": "mlp"}},
         source={"dqn": "purejaxrl-dqn", "ppo": "blines"},
         r_ref=1.0,
         r_ref_source="best",
@@ -348,6 +351,7 @@ def _minatar() -> list[Task]:
     for game in ("Breakout", "SpaceInvaders", "Asterix", "Freeway"):
         ppo = _blines_ppo(64, 0.5, width=256, n_steps=128, minibatches=8)
         ppo["gamma"] = 0.999
+        ppo["torso"] = "mlp"  # gymnax-blines' MinAtar PPO: an MLP on the flattened image (``flatten_3d``)
         out.append(
             Task(
                 id=f"{game}-MinAtar",
