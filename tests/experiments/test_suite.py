@@ -3,6 +3,7 @@ the code digest, and the per-task verdicts."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -198,7 +199,7 @@ def _run(path, config, **kw):
     from asrn.experiments.suite.write import write_outputs
 
     force = kw.pop("force", False)
-    out = OutputDir(path, force=force)
+    out = OutputDir(path, force=force or kw.get("report_only", False))  # a report rewrites the outputs
     result = run_suite(out, config, force=force, progress=False, **kw)
     write_outputs(out, config, result, 0.0)
     return result
@@ -239,6 +240,34 @@ def test_a_resume_under_other_training_code_is_refused(tmp_path, tiny, monkeypat
         _run(tmp_path / "s", tiny)
     again = _run(tmp_path / "s", tiny, force=True)
     assert again.computed == 9
+
+
+def test_report_only_reports_the_finished_pairs_and_trains_nothing(tmp_path, tiny, monkeypatch):
+    """``--report``: the (task, algo) pairs whose chunks are all done are reported as a full run
+    reports them, the others named and left out; a half-done pair is left out, nothing computed."""
+    import dataclasses
+
+    from asrn._io import UsageError
+    from asrn.experiments.suite import run
+
+    whole = _run(tmp_path / "s", tiny)
+    csv = (tmp_path / "s" / "runs.csv").read_bytes()
+    both = dataclasses.replace(tiny, algos=("dqn", "ppo"))
+    monkeypatch.setattr(run, "compute_chunk", lambda *a, **k: pytest.fail("--report trained a chunk"))
+    got = _run(tmp_path / "s", both, report_only=True)
+    assert got.computed == 0 and got.left_out == ["DeepBandit-asrn/ppo"]
+    assert len(got.rows) == len(whole.rows) and (tmp_path / "s" / "runs.csv").read_bytes() == csv
+    summary = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert summary["meta"]["left_out"] == ["DeepBandit-asrn/ppo"]
+    assert (
+        "Left out, some of their chunks not done yet: DeepBandit-asrn/ppo."
+        in (tmp_path / "s" / "summary.md").read_text()
+    )
+    (tmp_path / "s" / "runs" / "DeepBandit-asrn" / "dqn" / "chunks" / "asrn-0002.json").unlink()
+    with pytest.raises(UsageError, match="no task and algorithm of these has every chunk done"):
+        _run(tmp_path / "s", tiny, report_only=True)
+    with pytest.raises(UsageError, match="holds no suite's runs"):
+        _run(tmp_path / "empty", tiny, report_only=True)
 
 
 def test_the_rows_hold_what_the_report_reads(tmp_path, tiny):

@@ -33,6 +33,7 @@ def register(subparsers) -> None:
             "  asrn suite --tasks bsuite CartPole-v1 --algo ppo --seeds 10 --out /tmp/suite-ppo\n"
             "  asrn suite --tasks minatar --seeds 10 --out results/suite-minatar\n"
             "  asrn suite --workers 2 --out results/suite          # chunks on a pool (or --backend ray)\n"
+            "  asrn suite --report --out results/suite             # the report of what is done so far\n"
             "  asrn suite --smoke --out /tmp/suite-smoke           # minutes; its numbers mean nothing"
         ),
     )
@@ -65,6 +66,12 @@ def register(subparsers) -> None:
     )
     p.add_argument("--force", action="store_true", help="discard the runs an earlier call left in --out and start over")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--report",
+        action="store_true",
+        help="train nothing: write the report from the chunks in --out, of every task and algorithm whose "
+        "chunks are all done (the others named)",
+    )
     p.add_argument("--list", action="store_true", help="print the task table and exit")
     p.set_defaults(func=_main)
 
@@ -124,16 +131,21 @@ def _main(args: argparse.Namespace) -> int:
     check_run_options(args.workers, args.backend, args.address)
     from asrn.experiments.suite.run import check
 
-    check(args.out, config, args.force, args.workers if args.backend == "local" else 1)  # every refusal before DIR
+    # every refusal before DIR is touched
+    check(args.out, config, args.force, args.workers if args.backend == "local" else 1, args.report)
     # The suite's own outputs (runs.csv, the summary, the figures) are made from its chunks alone: a
     # rerun rewrites them, as it resumes the chunks; a file asrn did not write there is refused.
     outdir = OutputDir(args.out, force=True)
     with locked_dir(outdir.path, command="asrn suite"):  # one command at a time writes into DIR
         t0 = time.perf_counter()
-        result = run_suite(outdir, config, args.force, not args.no_progress, args.workers, args.backend, args.address)
+        result = run_suite(
+            outdir, config, args.force, not args.no_progress, args.workers, args.backend, args.address, args.report
+        )
         from asrn.experiments.suite.write import write_outputs
 
         written = write_outputs(outdir, config, result, time.perf_counter() - t0)
+    if result.left_out:
+        print(f"left out of the report, some of their chunks not done: {', '.join(result.left_out)}")
     print(
         f"wrote {os.fspath(outdir.path / 'summary.md')} and {len(written) - 1} other files "
         f"into {os.fspath(outdir.path)}"

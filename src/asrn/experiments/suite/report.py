@@ -274,11 +274,14 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     meta = summary["meta"]
     lines = [f"# The standard suite{' (smoke: its numbers mean nothing)' if meta.get('smoke') else ''}", ""]
     lines.append(
-        f"{meta['runs']} runs: {len(meta['tasks'])} tasks x {', '.join(meta['algos'])} x "
+        f"{meta['runs']} runs: {len({t['task'] for t in summary['tasks']})} tasks x "
+        f"{', '.join(sorted({t['algo'] for t in summary['tasks']}))} x "
         f"{', '.join(meta['variants'])}, "
         f"seeds {meta['seed_start']}..{meta['seed_start'] + meta['seeds'] - 1}; "
-        f"{meta['train_seconds'] / 3600:.2f} CPU hours of training in the chunks."
+        f"{meta['train_seconds'] / 3600:.2f} hours of training in the chunks (the sum of their wall times)."
     )
+    if meta.get("left_out"):
+        lines += ["", f"Left out, some of their chunks not done yet: {', '.join(meta['left_out'])}."]
     lines += ["", "## Across tasks (normalised scores; tasks with a reference return)", ""]
     lines.append(
         "| algo | IQM none | IQM asrn | IQM uniform-matched | P(asrn > none) | P(asrn > uniform-matched) "

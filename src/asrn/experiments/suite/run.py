@@ -325,6 +325,8 @@ class SuiteResult:
     sigmas: dict[tuple[str, str], float]
     seconds: float
     computed: int
+    left_out: list[str] = field(default_factory=list)
+    """``report_only``: the ``task/algo`` pairs left out of the report, some chunk of theirs not done."""
 
 
 def _notice(text: str) -> None:
@@ -391,15 +393,23 @@ def check_memory(config: SuiteConfig, workers: int = 1) -> None:
         check_batch(batch_bytes(config, task, algo, workers), config.chunk, what)
 
 
-def check(out: str | os.PathLike[str], config: SuiteConfig, force: bool, workers: int = 1) -> None:
+def check(
+    out: str | os.PathLike[str], config: SuiteConfig, force: bool, workers: int = 1, report_only: bool = False
+) -> None:
     """Every refusal a suite into ``out`` can meet, made reading only (before ``out`` is created):
-    a batch larger than memory holds (``workers`` programs at once on this machine), a study of
-    other settings or code, a file asrn did not write at a chunk's path."""
+    a batch larger than memory holds (``workers`` programs at once on this machine; not checked
+    with ``report_only``, which trains nothing), a study of other settings or code, a file asrn did
+    not write at a chunk's path."""
     from asrn.experiments.suite.write import OUTPUTS
     from asrn.jax.runner import check_outputs
 
     check_outputs(out, OUTPUTS, replace=True)
-    check_memory(config, workers)
+    if report_only and force:
+        raise UsageError("--report writes the report from the chunks in --out: it cannot --force them away")
+    if report_only and not (Path(out) / "runs").is_dir():
+        raise UsageError(f"--report: {os.fspath(out)} holds no suite's runs to report")
+    if not report_only:
+        check_memory(config, workers)
     for (task, algo), store in stores(out, config).items():
         store.check(force)
         names = [c.name for _, a, phases in plan(config) if a == algo for p in phases for c in p if c.task == task]
@@ -415,19 +425,33 @@ def run_suite(
     workers: int = 1,
     backend: str = "local",
     address: str | None = None,
+    report_only: bool = False,
 ) -> SuiteResult:
     """Run (or resume) the suite into ``outdir``; returns every row in the plan's order. The caller
-    holds ``outdir``'s lock (:func:`asrn._io.locked_dir`)."""
+    holds ``outdir``'s lock (:func:`asrn._io.locked_dir`). ``report_only``: train nothing; the
+    (task, algo) pairs whose every chunk is done are returned, the others named in ``left_out``."""
     from asrn.jax import runner
 
     os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
     jobs = plan(config)
     local_workers = workers if backend == "local" else 1  # Ray's workers may run on other machines
-    check(outdir.path, config, force, local_workers)  # every refusal before anything is prepared or computed
+    # every refusal before anything is prepared or computed
+    check(outdir.path, config, force, local_workers, report_only)
     by_job = stores(outdir, config)
+    left_out: list[str] = []
+    if report_only:
+        done = {(t.id, a) for t, a, phases in jobs if _all_done(outdir, by_job[(t.id, a)], phases)}
+        left_out = [f"{t.id}/{a}" for t, a, _ in jobs if (t.id, a) not in done]
+        jobs = [job for job in jobs if (job[0].id, job[1]) in done]
+        if not jobs:
+            raise UsageError(
+                f"--report: no task and algorithm of these has every chunk done in {os.fspath(outdir.path)} "
+                f"(left out: {', '.join(left_out)})"
+            )
     for task, algo, phases in jobs:
         store = by_job[(task.id, algo)]
-        store.prepare(force)
+        if not report_only:
+            store.prepare(force)
         store.check_free([c.name for p in phases for c in p])
     code = runner.files_digest(code_files())
     total = sum(len(p) for _, _, phases in jobs for p in phases)
@@ -480,7 +504,14 @@ def run_suite(
     finally:
         bar.close()
     stacked = {k: np.concatenate(v, axis=0) for k, v in curves.items()}
-    return SuiteResult(rows, stacked, r_random, sigmas, seconds, computed)
+    return SuiteResult(rows, stacked, r_random, sigmas, seconds, computed, left_out)
+
+
+def _all_done(outdir: OutputDir, store: Any, phases: list[list[Chunk]]) -> bool:
+    """Whether every chunk of one (task, algo) is done in ``outdir`` (reading only)."""
+    if not (outdir.path / store.folder).is_dir():
+        return False
+    return all(store.read(c.name, c.expect()) is not None for phase in phases for c in phase)
 
 
 def _compute(

@@ -32,6 +32,7 @@ def write_outputs(outdir: OutputDir, config: Any, result: Any, wall_seconds: flo
         "train_seconds": result.seconds,
         "wall_seconds_this_call": wall_seconds,
         "chunks_computed_this_call": result.computed,
+        "left_out": list(result.left_out),
     }
     summary = report.summarise(rows, result.r_random, result.sigmas, meta)
     names = ["runs.csv", "summary.json", "summary.md"]
