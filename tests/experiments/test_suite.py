@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from asrn import stats
 from asrn.cli import main
 from asrn.experiments.suite import report, tasks
 
@@ -150,6 +151,40 @@ def test_verdicts_follow_the_paired_intervals():
     assert agg["verdicts"]["asrn - none"] == {"helps": 1, "hurts": 1, "unresolved": 1, "no difference": 0}
     # Per task: 1 (every seed better), 0 (every seed worse), 0.5 (half and half): the mean is 0.5.
     assert agg["p_improvement"]["asrn > none"]["value"] == pytest.approx(0.5)
+
+
+def test_holm_verdicts_correct_for_the_reports_family():
+    """Each comparison's p is the paired sign-flip test's, Holm-adjusted over every comparison in the
+    report: a win on all 10 seeds (exact p = 2 / 1024) survives a family of 20 comparisons and not
+    one of 28, while the uncorrected interval calls it "helps" either way."""
+    others = [t for t in tasks.TASKS if t != "Catch-bsuite" and "MinAtar" not in t]
+    for n_null, expected in ((9, "helps"), (13, "unresolved")):
+        diffs = {"Catch-bsuite": [1.0] * 10} | {t: [1.0, -1.0] * 5 for t in others[:n_null]}
+        rows = _rows(diffs)
+        per = report.task_summary(rows)
+        family = [e for t in per for e in t["comparisons"].values()]
+        assert len(family) == 2 * (n_null + 1)
+        win = next(t for t in per if t["task"] == "Catch-bsuite")["comparisons"]["asrn - none"]
+        assert win["verdict"] == "helps"
+        assert win["p"] == pytest.approx(2 / 1024)
+        assert win["verdict_holm"] == expected
+        np.testing.assert_allclose([e["p_holm"] for e in family], stats.holm_adjust(np.array([e["p"] for e in family])))
+        assert all(
+            e["verdict_holm"] == "unresolved"
+            for t in per
+            if t["task"] != "Catch-bsuite"
+            for e in t["comparisons"].values()
+        )
+        agg = report.aggregate(rows)["dqn"]
+        helps = int(expected == "helps")
+        assert agg["verdicts_holm"]["asrn - none"] == {
+            "helps": helps,
+            "hurts": 0,
+            "unresolved": n_null + 1 - helps,
+            "no difference": 0,
+        }
+        assert agg["verdicts"]["asrn - none"]["helps"] == 1
+        assert f"Holm: {expected}" in report._verdict_text(win)
 
 
 def test_equal_pairs_are_no_difference_and_no_noise_is_flagged():

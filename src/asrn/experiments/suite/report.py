@@ -6,7 +6,12 @@ per-seed difference, percentile bootstrap over seeds), and a verdict: *no differ
 seed's pair scores the same (flagged ``no_noise`` where the conditions added no noise at all, e.g.
 ASRN on constant rewards: the same runs), else *helps* / *hurts* where the interval excludes 0,
 otherwise *unresolved*, with the smallest difference the seeds could have detected (two-sided 5%,
-power 80%, from the spread of the paired differences).
+power 80%, from the spread of the paired differences). These per-task intervals are uncorrected for
+the many comparisons a report makes, so each comparison also carries the two-sided p-value of the
+paired sign-flip permutation test of its mean difference, Holm-adjusted over every comparison in the
+report (its family), and a second verdict read off it: *helps* / *hurts* where the adjusted p-value
+is below 0.05, in the direction of the mean difference, otherwise *unresolved* (*no difference*
+stays as it is).
 
 Across tasks (Agarwal et al. 2021), per algorithm, over the tasks with a reference return: the IQM
 of normalised scores of every run, with a task-stratified bootstrap interval; the probability of
@@ -33,6 +38,11 @@ VERDICTS = ("helps", "hurts", "unresolved", "no difference")
 """A paired comparison's verdicts, in the order the summary counts them."""
 TAUS = np.linspace(-0.25, 1.25, 61)
 N_RESAMPLES = 2000
+N_PERMUTATIONS = 20000
+"""Random sign flips per permutation test: the smallest p-value is 1 / 20001, which Holm's
+adjustment over a family of up to about 1000 comparisons still brings below ``ALPHA``."""
+ALPHA = 0.05
+"""The family-wise level of the Holm-adjusted verdicts."""
 COLUMNS = (
     "task",
     "group",
@@ -129,11 +139,30 @@ def task_summary(rows: Sequence[dict[str, Any]], seed: int = 0) -> list[dict[str
                     stats.paired_probability_of_improvement(x, y, n_resamples=N_RESAMPLES, seed=seed)
                 ),
                 "verdict": verdict,
+                "p": stats.paired_permutation_test(x, y, n_resamples=N_PERMUTATIONS, seed=seed) if np.any(d) else 1.0,
                 "detectable": detect,
                 "no_noise": _no_noise(by_variant[(a,)]) and (b == "none" or _no_noise(by_variant[(b,)])),
             }
         out.append(entry)
+    _holm(out)
     return out
+
+
+def _holm(per_task: list[dict[str, Any]]) -> None:
+    """Holm-adjust the p-values of every comparison in ``per_task`` as one family, in place, and add
+    the verdict the adjusted p-value gives."""
+    family = [e for t in per_task for e in t["comparisons"].values()]
+    if not family:
+        return
+    adjusted = stats.holm_adjust(np.array([e["p"] for e in family]))
+    for e, p in zip(family, adjusted, strict=True):
+        e["p_holm"] = float(p)
+        if e["verdict"] == "no difference":
+            e["verdict_holm"] = "no difference"
+        elif p < ALPHA:
+            e["verdict_holm"] = "helps" if e["difference"]["value"] > 0 else "hurts"
+        else:
+            e["verdict_holm"] = "unresolved"
 
 
 def _finite(x: float) -> float | None:
@@ -186,12 +215,14 @@ def aggregate(rows: Sequence[dict[str, Any]], seed: int = 0) -> dict[str, Any]:
             entry["p_improvement"][f"{a} > {b}"] = _est(
                 stats.aggregate_probability_of_improvement(x, y, n_resamples=N_RESAMPLES, seed=seed)
             )
+        entry["verdicts_holm"] = {}
         for comp in (f"{a} - {b}" for a, b in COMPARISONS):
-            counts = dict.fromkeys(VERDICTS, 0)
-            for t in per_task:
-                if t["algo"] == algo and comp in t["comparisons"]:
-                    counts[t["comparisons"][comp]["verdict"]] += 1
-            entry["verdicts"][comp] = counts
+            for key, field in (("verdicts", "verdict"), ("verdicts_holm", "verdict_holm")):
+                counts = dict.fromkeys(VERDICTS, 0)
+                for t in per_task:
+                    if t["algo"] == algo and comp in t["comparisons"]:
+                        counts[t["comparisons"][comp][field]] += 1
+                entry[key][comp] = counts
         out[algo] = entry
     return out
 
@@ -250,6 +281,10 @@ def summarise(
             "verdict": "no difference: every seed's pair scores the same (no_noise: the conditions added no "
             "noise, the same runs); helps / hurts: the 95% bootstrap interval of the mean paired difference "
             "excludes 0; otherwise unresolved",
+            "p": "two-sided p-value of the paired sign-flip permutation test of the mean difference "
+            f"({N_PERMUTATIONS} random flips)",
+            "p_holm": "p Holm-adjusted over every comparison in the report; verdict_holm: helps / hurts where "
+            f"p_holm < {ALPHA}, otherwise unresolved (no difference as it is)",
             "detectable": "the smallest mean paired difference the seeds detect with 80% power at 5% "
             "(normal approximation)",
         },
@@ -267,7 +302,8 @@ def _verdict_text(e: dict[str, Any]) -> str:
         return "no difference: " + (
             "no noise added, the same runs" if e.get("no_noise") else "every seed scores the same"
         )
-    return f"{e['verdict']} (detectable {e['detectable']:.2g})"
+    holm = f"; Holm: {e['verdict_holm']}, p {e['p_holm']:.2g}" if "p_holm" in e else ""
+    return f"{e['verdict']} (detectable {e['detectable']:.2g}{holm})"
 
 
 def summary_markdown(summary: dict[str, Any]) -> str:
@@ -285,11 +321,16 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     lines += ["", "## Across tasks (normalised scores; tasks with a reference return)", ""]
     lines.append(
         "| algo | IQM none | IQM asrn | IQM uniform-matched | P(asrn > none) | P(asrn > uniform-matched) "
-        "| tasks: asrn vs none helps / hurts / unresolved / no difference | asrn vs uniform-matched |"
+        "| tasks: asrn vs none helps / hurts / unresolved / no difference | asrn vs uniform-matched "
+        "| Holm: asrn vs none | Holm: asrn vs uniform-matched |"
     )
-    lines.append("|---|---|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|---|---|---|")
     for algo, a in summary["aggregate"].items():
-        counts = [a["verdicts"].get(comp, {}) for comp in ("asrn - none", "asrn - uniform-matched")]
+        counts = [
+            a[key].get(comp, {})
+            for key in ("verdicts", "verdicts_holm")
+            for comp in ("asrn - none", "asrn - uniform-matched")
+        ]
         lines.append(
             f"| {algo} | {_fmt(a['iqm'].get('none'))} | {_fmt(a['iqm'].get('asrn'))} | "
             f"{_fmt(a['iqm'].get('uniform-matched'))} | {_fmt(a['p_improvement'].get('asrn > none'))} | "
