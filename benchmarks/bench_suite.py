@@ -57,12 +57,16 @@ is not counted: its ceiling is skipped with the reason printed.
     python benchmarks/bench_suite.py --steps 2000 --seeds 4    # a quick look (its numbers mean little)
     python benchmarks/bench_suite.py --results DIR             # the suite's time so far from another folder
     python benchmarks/bench_suite.py --cost minatar classic --steps 10000   # what those tasks will cost
+    python benchmarks/bench_suite.py --totals docs/results/suite docs/results/suite-minatar  # hours spent
 
 ``--cost TASK ...`` (task ids or groups of the table) prints instead, per task and algorithm, the JAX
 engine's env-steps/s of CPU time for one chunk's seeds (``--seeds``, default 10 there: the suite's
 chunk) at ``--steps``, and the CPU hours the task's row costs at the table's budget for the seeds
 the suite runs it at (30; MinAtar 10) under its three conditions: ``seeds x 3 x budget / rate``,
 compiles and evaluation left out. No SB3 run.
+
+``--totals DIR ...`` prints only what the suites in those folders cost so far (the sum of their
+chunk records' seconds, per algorithm and folder, and over them all), and runs nothing.
 """
 
 from __future__ import annotations
@@ -550,6 +554,22 @@ def suite_time_lines(results: str) -> list[str]:
     return lines
 
 
+def totals_lines(folders: list[str]) -> list[str]:
+    """``--totals``: each folder's chunk hours, and their sum over the folders."""
+    lines: list[str] = []
+    grand = []
+    for folder in folders:
+        lines += suite_time_lines(folder)
+        grand += list(suite_time(folder).values())
+    if len(folders) > 1 and grand:
+        e = _sum(grand)
+        lines.append(
+            f"all {len(folders)} folders: {e['chunks']} chunks, {e['runs']} runs: {e['seconds']:.0f} s "
+            f"({e['seconds'] / 3600:.2f} h)"
+        )
+    return lines
+
+
 def _sum(entries: Any) -> dict[str, float]:
     entries = list(entries)
     return {k: sum(e[k] for e in entries) for k in ("chunks", "runs", "seconds", "unreadable")}
@@ -576,7 +596,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--cost", nargs="+", metavar="TASK", help="task ids or groups: their projected CPU hours instead (no SB3 run)"
     )
+    parser.add_argument(
+        "--totals", nargs="+", metavar="DIR", help="suite folders: only their chunk hours so far (runs nothing)"
+    )
     args = parser.parse_args(argv)
+    if args.totals:
+        missing = [d for d in args.totals if not os.path.isdir(d)]
+        if missing:
+            parser.error(f"--totals: no such folder: {', '.join(missing)}")
+        for line in totals_lines(args.totals):
+            print(line)
+        return
     if args.cost:
         from asrn.experiments.suite.tasks import select
 

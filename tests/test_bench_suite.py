@@ -138,3 +138,29 @@ def test_cost_refuses_an_unknown_task(bench, capsys):
     with pytest.raises(SystemExit):
         bench.main(["--cost", "NoSuchTask-v0"])
     assert "unknown task 'NoSuchTask-v0'" in capsys.readouterr().err
+
+
+def _chunk(root, task, algo, name, seconds, seeds):
+    path = root / "runs" / task / algo / "chunks" / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f'{{"meta": {{"seconds": {seconds}, "seeds": {list(seeds)}}}}}')
+
+
+def test_totals_sum_the_chunk_records_per_folder_and_over_them(bench, tmp_path, capsys):
+    """``--totals``: per folder and algorithm the chunk records' seconds; the sum over the folders."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    _chunk(a, "CartPole-v1", "dqn", "none-0000", 1800, range(10))
+    _chunk(a, "CartPole-v1", "ppo", "none-0000", 360, range(10))
+    _chunk(b, "Breakout-MinAtar", "ppo", "asrn-0000", 3600, range(5))
+    (b / "runs" / "Breakout-MinAtar" / "ppo" / "chunks" / "none-0000.json").write_text("not json")
+    bench.main(["--totals", str(a), str(b)])
+    out = capsys.readouterr().out
+    assert "dqn: 1 chunks, 10 runs on 1 task: 1800 s (0.50 h)" in out
+    assert "ppo: 1 chunks, 5 runs on 1 task: 3600 s (1.00 h), 1 unreadable records left out" in out
+    assert "all 2 folders: 3 chunks, 25 runs: 5760 s (1.60 h)" in out
+
+
+def test_totals_refuses_a_missing_folder(bench, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        bench.main(["--totals", str(tmp_path / "nowhere")])
+    assert "no such folder" in capsys.readouterr().err
