@@ -196,17 +196,18 @@ def test_the_suite_page_holds_the_committed_suite_tables():
 
 def test_the_readme_suite_table():
     """The README's suite table: per algorithm, the aggregate IQMs, the probabilities of improvement
-    and the verdict counts of the committed suite."""
+    and the verdict counts of the committed suite, per-task intervals' and Holm-adjusted."""
     agg = summary("suite")["aggregate"]
     for algo, a in agg.items():
         counts = [
-            " / ".join(str(a["verdicts"][c][k]) for k in ("helps", "hurts", "unresolved", "no difference"))
+            " / ".join(str(a[key][c][k]) for k in ("helps", "hurts", "unresolved", "no difference"))
+            for key in ("verdicts", "verdicts_holm")
             for c in ("asrn - none", "asrn - uniform-matched")
         ]
         row = (
             f"| {algo.upper()} | {len(a['tasks'])} | {est(a['iqm']['none'], 2)} | {est(a['iqm']['asrn'], 2)} | "
             f"{est(a['iqm']['uniform-matched'], 2)} | {est(a['p_improvement']['asrn > none'], 2)} | "
-            f"{est(a['p_improvement']['asrn > uniform-matched'], 2)} | {counts[0]} | {counts[1]} |"
+            f"{est(a['p_improvement']['asrn > uniform-matched'], 2)} | " + " | ".join(counts) + " |"
         )
         assert row in page("README"), row
 
