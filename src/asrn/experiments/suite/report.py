@@ -302,7 +302,7 @@ def _verdict_text(e: dict[str, Any]) -> str:
         return "no difference: " + (
             "no noise added, the same runs" if e.get("no_noise") else "every seed scores the same"
         )
-    holm = f"; Holm: {e['verdict_holm']}, p {e['p_holm']:.2g}" if "p_holm" in e else ""
+    holm = f"; Holm: {e['verdict_holm']}, adjusted p {e['p_holm']:.2g}" if "p_holm" in e else ""
     return f"{e['verdict']} (detectable {e['detectable']:.2g}{holm})"
 
 
