@@ -22,7 +22,8 @@ def _plt():
 
 def forest(summary: dict[str, Any], algo: str) -> Any:
     """Per task, ``asrn - none`` and ``asrn - uniform-matched`` (mean paired difference of final
-    returns, scaled by the task's ``R_ref - R_random`` where it has one) with 95% intervals."""
+    returns, scaled by the task's ``R_ref - R_random`` where it has one) with 95% intervals; a filled
+    marker where the difference survives Holm's adjustment over the report, a hollow one where not."""
     plt = _plt()
     tasks = [t for t in summary["tasks"] if t["algo"] == algo]
     fig, ax = plt.subplots(figsize=(7, 0.35 * max(len(tasks), 3) + 1.2))
@@ -41,21 +42,27 @@ def forest(summary: dict[str, Any], algo: str) -> Any:
                 continue
             s = scale[t["task"]]
             d = e["difference"]
+            resolved = e.get("verdict_holm") in ("helps", "hurts")
             ax.errorbar(
                 d["value"] / s,
                 i + dy,
                 xerr=[[(d["value"] - d["low"]) / s], [(d["high"] - d["value"]) / s]],
                 fmt="o",
                 color=colour,
+                markerfacecolor=colour if resolved else "white",
                 ms=4,
                 label=comp if i == 0 else None,
             )
     ax.axvline(0, color="black", lw=0.8)
     ax.set_yticks(range(len(tasks)), [t["task"] for t in tasks], fontsize=8)
     ax.invert_yaxis()
-    ax.set_xlabel("paired difference of final return / (R_ref - R_random)  [95% bootstrap]")
+    ax.set_xlabel(
+        "paired difference of final return / (R_ref - R_random)  [95% bootstrap]\n"
+        "filled: resolved after Holm's adjustment over the report; hollow: not",
+        fontsize=8,
+    )
     ax.set_title(f"{algo.upper()}: ASRN against no noise and against uniform noise of the same RMS", fontsize=10)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     return fig
 
