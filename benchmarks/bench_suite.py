@@ -65,8 +65,9 @@ chunk) at ``--steps``, and the CPU hours the task's row costs at the table's bud
 the suite runs it at (30; MinAtar 10) under its three conditions: ``seeds x 3 x budget / rate``,
 compiles and evaluation left out. No SB3 run.
 
-``--totals DIR ...`` prints only what the suites in those folders cost so far (the sum of their
-chunk records' seconds, per algorithm and folder, and over them all), and runs nothing.
+``--totals DIR ...`` prints only what the runs in those folders cost so far (the sum of the seconds
+of their records, the suite's chunks or an SB3 check's runs, per algorithm and folder, and over
+them all), and runs nothing.
 """
 
 from __future__ import annotations
@@ -516,34 +517,39 @@ def cost_lines(task_ids: list[str], algos: list[str], steps: int, n: int, repeat
 
 
 def suite_time(results: str) -> dict[str, dict[str, float]]:
-    """Per algorithm, from the chunk records ``results/runs/<task>/<algo>/chunks/*.json``: the
-    chunks, the runs (their seeds, every condition's), the tasks, the sum of the chunks'
-    ``meta["seconds"]``, and the records that could not be read (``"unreadable"``)."""
+    """Per algorithm, from the run records under ``results/runs/<task>/<algo>/``: the suite's chunk
+    records (``chunks/*.json``, ``meta["seconds"]`` and ``meta["seeds"]``) or an SB3 check's run
+    records (``seed-*.json``, ``row["seconds"]``, one run each, no chunk); the chunks, the runs, the
+    tasks, the sum of their seconds, and the records that could not be read (``"unreadable"``)."""
     out: dict[str, dict[str, Any]] = {}
-    for path in sorted(glob.glob(os.path.join(results, "runs", "*", "*", "chunks", "*.json"))):
-        chunks_dir = os.path.dirname(path)
-        algo_dir = os.path.dirname(chunks_dir)
-        algo, task = os.path.basename(algo_dir), os.path.basename(os.path.dirname(algo_dir))
-        entry = out.setdefault(algo, {"chunks": 0, "runs": 0, "seconds": 0.0, "unreadable": 0, "tasks": set()})
-        try:
-            with open(path, encoding="utf-8") as fh:
-                meta = json.load(fh)["meta"]
-            seconds, runs = float(meta["seconds"]), len(meta["seeds"])
-        except (OSError, ValueError, KeyError, TypeError):
-            entry["unreadable"] += 1
-            continue
-        entry["chunks"] += 1
-        entry["runs"] += runs
-        entry["seconds"] += seconds
-        entry["tasks"].add(task)
+    for pattern in (("chunks", "*.json"), ("seed-*.json",)):
+        for path in sorted(glob.glob(os.path.join(results, "runs", "*", "*", *pattern))):
+            algo_dir = os.path.dirname(os.path.dirname(path)) if len(pattern) == 2 else os.path.dirname(path)
+            algo, task = os.path.basename(algo_dir), os.path.basename(os.path.dirname(algo_dir))
+            entry = out.setdefault(algo, {"chunks": 0, "runs": 0, "seconds": 0.0, "unreadable": 0, "tasks": set()})
+            try:
+                with open(path, encoding="utf-8") as fh:
+                    record = json.load(fh)
+                if len(pattern) == 2:
+                    seconds, runs = float(record["meta"]["seconds"]), len(record["meta"]["seeds"])
+                else:
+                    seconds, runs = float(record["row"]["seconds"]), 1
+            except (OSError, ValueError, KeyError, TypeError):
+                entry["unreadable"] += 1
+                continue
+            entry["chunks"] += len(pattern) == 2
+            entry["runs"] += runs
+            entry["seconds"] += seconds
+            entry["tasks"].add(task)
     return {a: {**e, "tasks": len(e["tasks"])} for a, e in sorted(out.items())}
 
 
-def suite_time_lines(results: str) -> list[str]:
-    totals = suite_time(results)
+def suite_time_lines(results: str, totals: dict[str, dict[str, float]] | None = None) -> list[str]:
+    """``suite_time(results)`` (or ``totals``, already read from it) as lines."""
+    totals = suite_time(results) if totals is None else totals
     if not totals:
-        return [f"the suite so far: no chunk records under {os.path.join(results, 'runs')}"]
-    lines = [f"the suite so far ({results}), the sum of its chunk records' seconds:"]
+        return [f"the suite so far: no run records under {os.path.join(results, 'runs')}"]
+    lines = [f"the suite so far ({results}), the sum of its run records' seconds:"]
     for algo, e in {**totals, "all": _sum(totals.values())}.items():
         bad = f", {e['unreadable']} unreadable records left out" if e["unreadable"] else ""
         where = f" on {e['tasks']} task{'s' * (e['tasks'] != 1)}" if algo != "all" else ""
@@ -555,12 +561,13 @@ def suite_time_lines(results: str) -> list[str]:
 
 
 def totals_lines(folders: list[str]) -> list[str]:
-    """``--totals``: each folder's chunk hours, and their sum over the folders."""
+    """``--totals``: each folder's hours, and their sum over the folders."""
     lines: list[str] = []
     grand = []
     for folder in folders:
-        lines += suite_time_lines(folder)
-        grand += list(suite_time(folder).values())
+        totals = suite_time(folder)
+        lines += suite_time_lines(folder, totals)
+        grand += list(totals.values())
     if len(folders) > 1 and grand:
         e = _sum(grand)
         lines.append(

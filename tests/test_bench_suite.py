@@ -164,3 +164,13 @@ def test_totals_refuses_a_missing_folder(bench, tmp_path, capsys):
     with pytest.raises(SystemExit):
         bench.main(["--totals", str(tmp_path / "nowhere")])
     assert "no such folder" in capsys.readouterr().err
+
+
+def test_totals_count_an_sb3_checks_run_records(bench, tmp_path, capsys):
+    """An SB3 check's folder: one record per run (``row["seconds"]``), counted as runs, not chunks."""
+    for seed, seconds in ((0, 600.0), (1, 300.0)):
+        path = tmp_path / "runs" / "Acrobot-v1" / "ppo" / f"seed-{seed:04d}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(f'{{"row": {{"seconds": {seconds}}}}}')
+    bench.main(["--totals", str(tmp_path)])
+    assert "ppo: 0 chunks, 2 runs on 1 task: 900 s (0.25 h)" in capsys.readouterr().out

@@ -189,11 +189,14 @@ def _matrix(rows: Sequence[dict[str, Any]], algo: str, variant: str, tasks: list
     return m if np.isfinite(m).all() else None
 
 
-def aggregate(rows: Sequence[dict[str, Any]], seed: int = 0) -> dict[str, Any]:
+def aggregate(
+    rows: Sequence[dict[str, Any]], seed: int = 0, per_task: list[dict[str, Any]] | None = None
+) -> dict[str, Any]:
     """Per algorithm: IQM of normalised scores per condition, probabilities of improvement,
-    profiles, and the counts of tasks ASRN helps, hurts, or leaves unresolved."""
+    profiles, and the counts of tasks ASRN helps, hurts, or leaves unresolved (from ``per_task``,
+    ``task_summary(rows, seed)``'s, computed here when not given)."""
     out: dict[str, Any] = {}
-    per_task = task_summary(rows, seed)
+    per_task = task_summary(rows, seed) if per_task is None else per_task
     for algo in sorted({r["algo"] for r in rows}):
         tasks = sorted(
             {r["task"] for r in rows if r["algo"] == algo and math.isfinite(float(r["r_ref"]))},
@@ -265,12 +268,13 @@ def validation(rows: Sequence[dict[str, Any]], seed: int = 0) -> list[dict[str, 
 def summarise(
     rows: Sequence[dict[str, Any]], r_random: dict[str, float], sigmas: dict, meta: dict[str, Any]
 ) -> dict[str, Any]:
+    per_task = task_summary(rows)
     return {
         "meta": meta,
         "r_random": r_random,
         "sigma_matched": {f"{t}/{a}": s for (t, a), s in sigmas.items()},
-        "tasks": task_summary(rows),
-        "aggregate": aggregate(rows),
+        "tasks": per_task,
+        "aggregate": aggregate(rows, per_task=per_task),
         "validation": validation(rows),
         "definitions": {
             "final_return": f"mean return of {meta.get('eval_episodes')} greedy episodes of the final policy "
